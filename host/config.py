@@ -160,6 +160,69 @@ class SensorConfig:
                               f"{self.accel_noise_density_ug_rthz}")
 
 
+ESTIMATORS = ("reference", "fdd")
+COMBINATIONS = ("sum", "x", "y", "laplacian", "frobenius")  # host.estimation.curvature's
+
+
+@dataclass(frozen=True)
+class EstimationSettings:
+    """The inspect mission's estimation and detection (docs/estimation.md §5): what each robot
+    computes on board, and what the host's float64 reference (detection_host) recomputes from the
+    same samples."""
+
+    estimator: str = field(default="reference", metadata=_doc(
+        "mode values of a sample: reference (transmissibility against the stationary reference "
+        "robot's record of the same slot; valid under both time models) or fdd (the robot form of "
+        "the paper's FDD: every record projected on the reference robot's first record, broadcast "
+        "once; valid under the frozen time model only)"))
+    length_m: tuple[float, ...] = field(default=(0.1225, 0.0745), metadata=_doc(
+        "GP length scale l of each mode, m: the paper's Table I l (0.245, 0.149) halved, as the "
+        "paper does for detection", item=0.0))
+    noise_ratio: tuple[float, ...] = field(default=(0.2, 0.2), metadata=_doc(
+        "GP sigma_n / sigma_v of each mode (the mean depends on nothing else), 2^-24..16: 0.2 "
+        "detects (docs/estimation.md §4.2); the paper's Table I [4.62e-7, 1.13e-6] makes the GP "
+        "interpolate and detects nothing, and runs on board in the slower Q62 arithmetic",
+        item=0.0))
+    theta_z: float = field(default=2.0, metadata=_doc(
+        "a cell is damaged when its damage index's z-score exceeds this (the paper: 2)"))
+    combine: str = field(default="sum", metadata=_doc(
+        "how the x and y curvature changes make the damage index: sum (|d kxx| + |d kyy|), x, y, "
+        "laplacian (|d kxx + d kyy|) or frobenius"))
+    tile_cells: int = field(default=10, metadata=_doc(
+        "the on-board GP's tiles: squares of this many cells a side (1..20)"))
+    tile_reach_m: float = field(default=0.3, metadata=_doc(
+        "a tile's GP trains on samples up to this far outside the tile, m (0..1; 0.3 leaves no "
+        "seams: docs/estimation.md §4.7)"))
+    tile_points: int = field(default=64, metadata=_doc(
+        "a tile's GP trains on at most this many samples, the nearest (1..64; 60 at most with a "
+        "noise ratio below 2^-5, whose Q62 factor fills the arena)"))
+
+    def __post_init__(self) -> None:
+        if self.estimator not in ESTIMATORS:
+            raise ConfigError(f"estimation.estimator: must be one of {', '.join(ESTIMATORS)}, "
+                              f"got {self.estimator!r}")
+        if self.combine not in COMBINATIONS:
+            raise ConfigError(f"estimation.combine: must be one of {', '.join(COMBINATIONS)}, "
+                              f"got {self.combine!r}")
+        if not 1 <= len(self.length_m) <= 4 or len(self.noise_ratio) != len(self.length_m):
+            raise ConfigError(f"estimation.noise_ratio: one per mode as estimation.length_m "
+                              f"({len(self.length_m)}), got {len(self.noise_ratio)}")
+        for i, value in enumerate(self.length_m):
+            if not (math.isfinite(value) and 1e-3 <= value <= 10.0):
+                raise ConfigError(f"estimation.length_m[{i}]: must be 0.001..10, got {value}")
+        for i, value in enumerate(self.noise_ratio):
+            if not (math.isfinite(value) and 2.0 ** -24 <= value <= 16.0):
+                raise ConfigError(f"estimation.noise_ratio[{i}]: must be 2^-24..16, got {value}")
+        if not (math.isfinite(self.theta_z) and 0 < self.theta_z <= 100):
+            raise ConfigError(f"estimation.theta_z: must be > 0 and at most 100, got {self.theta_z}")
+        if not 1 <= self.tile_cells <= 20:
+            raise ConfigError(f"estimation.tile_cells: must be 1..20, got {self.tile_cells}")
+        if not (math.isfinite(self.tile_reach_m) and 0 <= self.tile_reach_m <= 1.0):
+            raise ConfigError(f"estimation.tile_reach_m: must be 0..1, got {self.tile_reach_m}")
+        if not 1 <= self.tile_points <= 64:
+            raise ConfigError(f"estimation.tile_points: must be 1..64, got {self.tile_points}")
+
+
 @dataclass(frozen=True)
 class HeartbeatConfig:
     """The LED heartbeat that shows a robot is alive (``struct fw_heartbeat_config``)."""
@@ -259,6 +322,7 @@ class Config:
     sensors: SensorConfig = field(default_factory=SensorConfig)
     radio: MediumConfig = field(default_factory=MediumConfig)
     base_station: BaseStationConfig = field(default_factory=BaseStationConfig)
+    estimation: EstimationSettings = field(default_factory=EstimationSettings)
     firmware: FirmwareConfig = field(default_factory=FirmwareConfig)
 
 

@@ -62,36 +62,43 @@ enum cost_kind {
 	COST_GP_TRAIN = 23,       /* units: near samples ranked for training; inner: slots shifted */
 	COST_GP_CANDIDATE = 24,   /* units: 1 (a candidate placed); inner: samples tested for theta_x */
 	COST_GP_ATTEMPT_END = 25, /* units: candidates compared for the argmax (eq. 5) */
+	/* mean removal (dsp_mean_job), the first stage of a record's processing */
+	COST_MEAN_SUM = 26,       /* units: sample pairs summed */
+	COST_MEAN_DIVIDE = 27,    /* units: 1 (the mean from the sum: one division) */
+	COST_MEAN_SUBTRACT = 28,  /* units: sample pairs less the mean (saturated) */
 	/* mode values of a sample (modal_job, swarmfw/modal.h) */
-	COST_MODAL_SETUP = 26,    /* units: 1 (the phase step of the timing correction) */
-	COST_MODAL_BINS = 27,     /* units: bins of both records combined */
-	COST_MODAL_BAND_END = 28, /* units: 1 (a band's ratio, in float32) */
+	COST_MODAL_SETUP = 29,    /* units: 1 (the phase step of the timing correction) */
+	COST_MODAL_BINS = 30,     /* units: bins of both records combined */
+	COST_MODAL_BAND_END = 31, /* units: 1 (a band's ratio, in float32) */
 	/* the estimation's tile GP in Q62 (tgp_job, swarmfw/tile_gp.h) */
-	COST_TGP_SETUP = 29,      /* units: 1 (the arrays) */
-	COST_TGP_CONVERT = 30,    /* units: training points converted */
-	COST_TGP_CHOL_COLUMNS = 31, /* units: off-diagonal entries of L (kernel values); inner: MACs */
-	COST_TGP_CHOL_PIVOT = 32, /* units: 1 (a diagonal entry: root, reciprocal); inner: MACs */
-	COST_TGP_FORWARD = 33,    /* units: rows of L z = y; inner: multiply-adds */
-	COST_TGP_BACK = 34,       /* units: rows of L^T alpha = z; inner: multiply-adds */
-	COST_TGP_FACTORS = 35,    /* units: x factors of the grid (an exponential each) */
-	COST_TGP_BETA = 36,       /* units: training points of a grid column (exponential, products) */
-	COST_TGP_MEAN = 37,       /* units: queries of a grid column; inner: multiply-adds */
+	COST_TGP_SETUP = 32,      /* units: 1 (the arrays) */
+	COST_TGP_CONVERT = 33,    /* units: training points converted */
+	COST_TGP_CHOL_COLUMNS = 34, /* units: off-diagonal entries of L (kernel values); inner: MACs */
+	COST_TGP_CHOL_PIVOT = 35, /* units: 1 (a diagonal entry: root, reciprocal); inner: MACs */
+	COST_TGP_FORWARD = 36,    /* units: rows of L z = y; inner: multiply-adds */
+	COST_TGP_BACK = 37,       /* units: rows of L^T alpha = z; inner: multiply-adds */
+	COST_TGP_FACTORS = 38,    /* units: x factors of the grid (an exponential each) */
+	COST_TGP_BETA = 39,       /* units: training points of a grid column (exponential, products) */
+	COST_TGP_MEAN = 40,       /* units: queries of a grid column; inner: multiply-adds */
 	/* the damage map (damage_job, swarmfw/damage_map.h) and its calibration table */
-	COST_PRIOR_CRC = 38,      /* units: bytes of the table read and checked */
-	COST_DAMAGE_NORM = 39,    /* units: samples (prior at each, sums of squares) */
-	COST_DAMAGE_DIFF = 40,    /* units: samples (prior at each, the difference) */
-	COST_DAMAGE_TILE_BEGIN = 41, /* units: cells of the tile (its grid, D cleared) */
-	COST_DAMAGE_SELECT = 42,  /* units: samples scanned for the tile; inner: slots shifted */
-	COST_DAMAGE_CURVATURE = 43, /* units: cells (a mode's curvature into D) */
-	COST_DAMAGE_TILE_END = 44, /* units: cells (pass 1: sums; pass 2: flags) */
-	COST_DAMAGE_THRESHOLD = 45, /* units: 1 (mean, deviation, threshold) */
+	COST_PRIOR_CRC = 41,      /* units: bytes of the table read and checked */
+	COST_DAMAGE_NORM = 42,    /* units: samples (prior at each, sums of squares) */
+	COST_DAMAGE_DIFF = 43,    /* units: samples (prior at each, the difference) */
+	COST_DAMAGE_TILE_BEGIN = 44, /* units: cells of the tile (its grid, D cleared) */
+	COST_DAMAGE_SELECT = 45,  /* units: samples scanned for the tile; inner: slots shifted */
+	COST_DAMAGE_CURVATURE = 46, /* units: cells (a mode's curvature into D); inner: roots taken */
+	COST_DAMAGE_SUMS = 47,    /* units: cells (pass 1: compensated sums of D and D^2) */
+	COST_DAMAGE_THRESHOLD = 48, /* units: 1 (mean, deviation, threshold) */
 	/* the tile GP's Q30 path (its Cholesky and forward solve are the COST_GP_ kinds) */
-	COST_TGP_Q30_CONVERT = 46, /* units: training points converted to Q24, Q30 */
-	COST_TGP_Q30_BACK = 47,   /* units: rows of L^T alpha = z; inner: multiply-adds */
-	COST_TGP_Q30_FACTORS = 48, /* units: x factors of the grid (a kernel value each) */
-	COST_TGP_Q30_BETA = 49,   /* units: training points of a grid column */
-	COST_TGP_Q30_MEAN = 50,   /* units: queries of a grid column; inner: multiply-adds */
-	COST_KIND_COUNT = 51
+	COST_TGP_Q30_CONVERT = 49, /* units: training points converted to Q24, Q30 */
+	COST_TGP_Q30_BACK = 50,   /* units: rows of L^T alpha = z; inner: multiply-adds */
+	COST_TGP_Q30_FACTORS = 51, /* units: x factors of the grid (a kernel value each) */
+	COST_TGP_Q30_BETA = 52,   /* units: training points of a grid column */
+	COST_TGP_Q30_MEAN = 53,   /* units: queries of a grid column; inner: multiply-adds */
+	COST_TGP_Q30_SETUP = 54,  /* units: grid coordinates converted (with the arrays) */
+	COST_DAMAGE_FLAGS = 55,   /* units: cells (pass 2: the flags) */
+	COST_DAMAGE_SCALE = 56,   /* units: modes normalized (roots, divisions); 0: the scales of d */
+	COST_KIND_COUNT = 57
 };
 
 /* ---- fitted constants (tools/fit_cost_model.py --write replaces this block) ----------- */
@@ -174,81 +181,99 @@ enum cost_kind {
 #define COST_GP_ATTEMPT_END_FIXED_CYCLES 3589
 #define COST_GP_ATTEMPT_END_UNIT_CYCLES 64
 #define COST_GP_ATTEMPT_END_INNER_CYCLES 0
-#define COST_MODAL_SETUP_FIXED_CYCLES 1471
+#define COST_MEAN_SUM_FIXED_CYCLES 381
+#define COST_MEAN_SUM_UNIT_CYCLES 13
+#define COST_MEAN_SUM_INNER_CYCLES 0
+#define COST_MEAN_DIVIDE_FIXED_CYCLES 439
+#define COST_MEAN_DIVIDE_UNIT_CYCLES 0
+#define COST_MEAN_DIVIDE_INNER_CYCLES 0
+#define COST_MEAN_SUBTRACT_FIXED_CYCLES 398
+#define COST_MEAN_SUBTRACT_UNIT_CYCLES 31
+#define COST_MEAN_SUBTRACT_INNER_CYCLES 0
+#define COST_MODAL_SETUP_FIXED_CYCLES 1472
 #define COST_MODAL_SETUP_UNIT_CYCLES 0
 #define COST_MODAL_SETUP_INNER_CYCLES 0
-#define COST_MODAL_BINS_FIXED_CYCLES 693
+#define COST_MODAL_BINS_FIXED_CYCLES 699
 #define COST_MODAL_BINS_UNIT_CYCLES 231
 #define COST_MODAL_BINS_INNER_CYCLES 0
-#define COST_MODAL_BAND_END_FIXED_CYCLES 3661
+#define COST_MODAL_BAND_END_FIXED_CYCLES 3651
 #define COST_MODAL_BAND_END_UNIT_CYCLES 0
 #define COST_MODAL_BAND_END_INNER_CYCLES 0
-#define COST_TGP_SETUP_FIXED_CYCLES 28877
+#define COST_TGP_SETUP_FIXED_CYCLES 24222
 #define COST_TGP_SETUP_UNIT_CYCLES 0
 #define COST_TGP_SETUP_INNER_CYCLES 0
-#define COST_TGP_CONVERT_FIXED_CYCLES 493
+#define COST_TGP_CONVERT_FIXED_CYCLES 497
 #define COST_TGP_CONVERT_UNIT_CYCLES 342
 #define COST_TGP_CONVERT_INNER_CYCLES 0
-#define COST_TGP_CHOL_COLUMNS_FIXED_CYCLES 605
-#define COST_TGP_CHOL_COLUMNS_UNIT_CYCLES 7814
+#define COST_TGP_CHOL_COLUMNS_FIXED_CYCLES 606
+#define COST_TGP_CHOL_COLUMNS_UNIT_CYCLES 7823
 #define COST_TGP_CHOL_COLUMNS_INNER_CYCLES 565
-#define COST_TGP_CHOL_PIVOT_FIXED_CYCLES 26323
+#define COST_TGP_CHOL_PIVOT_FIXED_CYCLES 25933
 #define COST_TGP_CHOL_PIVOT_UNIT_CYCLES 0
-#define COST_TGP_CHOL_PIVOT_INNER_CYCLES 533
-#define COST_TGP_FORWARD_FIXED_CYCLES 551
-#define COST_TGP_FORWARD_UNIT_CYCLES 1962
-#define COST_TGP_FORWARD_INNER_CYCLES 570
-#define COST_TGP_BACK_FIXED_CYCLES 601
-#define COST_TGP_BACK_UNIT_CYCLES 2024
-#define COST_TGP_BACK_INNER_CYCLES 587
-#define COST_TGP_FACTORS_FIXED_CYCLES 563
-#define COST_TGP_FACTORS_UNIT_CYCLES 6088
+#define COST_TGP_CHOL_PIVOT_INNER_CYCLES 536
+#define COST_TGP_FORWARD_FIXED_CYCLES 561
+#define COST_TGP_FORWARD_UNIT_CYCLES 1198
+#define COST_TGP_FORWARD_INNER_CYCLES 567
+#define COST_TGP_BACK_FIXED_CYCLES 620
+#define COST_TGP_BACK_UNIT_CYCLES 1235
+#define COST_TGP_BACK_INNER_CYCLES 585
+#define COST_TGP_FACTORS_FIXED_CYCLES 589
+#define COST_TGP_FACTORS_UNIT_CYCLES 6089
 #define COST_TGP_FACTORS_INNER_CYCLES 0
-#define COST_TGP_BETA_FIXED_CYCLES 567
-#define COST_TGP_BETA_UNIT_CYCLES 7098
+#define COST_TGP_BETA_FIXED_CYCLES 594
+#define COST_TGP_BETA_UNIT_CYCLES 7094
 #define COST_TGP_BETA_INNER_CYCLES 0
-#define COST_TGP_MEAN_FIXED_CYCLES 687
-#define COST_TGP_MEAN_UNIT_CYCLES 443
+#define COST_TGP_MEAN_FIXED_CYCLES 706
+#define COST_TGP_MEAN_UNIT_CYCLES 450
 #define COST_TGP_MEAN_INNER_CYCLES 560
-#define COST_PRIOR_CRC_FIXED_CYCLES 4189
-#define COST_PRIOR_CRC_UNIT_CYCLES 0
+#define COST_PRIOR_CRC_FIXED_CYCLES 548
+#define COST_PRIOR_CRC_UNIT_CYCLES 119
 #define COST_PRIOR_CRC_INNER_CYCLES 0
-#define COST_DAMAGE_NORM_FIXED_CYCLES 517
-#define COST_DAMAGE_NORM_UNIT_CYCLES 12652
+#define COST_DAMAGE_NORM_FIXED_CYCLES 525
+#define COST_DAMAGE_NORM_UNIT_CYCLES 12692
 #define COST_DAMAGE_NORM_INNER_CYCLES 0
-#define COST_DAMAGE_DIFF_FIXED_CYCLES 124
-#define COST_DAMAGE_DIFF_UNIT_CYCLES 14824
+#define COST_DAMAGE_DIFF_FIXED_CYCLES 524
+#define COST_DAMAGE_DIFF_UNIT_CYCLES 14433
 #define COST_DAMAGE_DIFF_INNER_CYCLES 0
-#define COST_DAMAGE_TILE_BEGIN_FIXED_CYCLES 31393
+#define COST_DAMAGE_TILE_BEGIN_FIXED_CYCLES 31369
 #define COST_DAMAGE_TILE_BEGIN_UNIT_CYCLES 0
 #define COST_DAMAGE_TILE_BEGIN_INNER_CYCLES 0
-#define COST_DAMAGE_SELECT_FIXED_CYCLES 528
-#define COST_DAMAGE_SELECT_UNIT_CYCLES 1094
+#define COST_DAMAGE_SELECT_FIXED_CYCLES 553
+#define COST_DAMAGE_SELECT_UNIT_CYCLES 1097
 #define COST_DAMAGE_SELECT_INNER_CYCLES 62
-#define COST_DAMAGE_CURVATURE_FIXED_CYCLES 3966
-#define COST_DAMAGE_CURVATURE_UNIT_CYCLES 5267
-#define COST_DAMAGE_CURVATURE_INNER_CYCLES 0
-#define COST_DAMAGE_TILE_END_FIXED_CYCLES 434
-#define COST_DAMAGE_TILE_END_UNIT_CYCLES 1010
-#define COST_DAMAGE_TILE_END_INNER_CYCLES 0
-#define COST_DAMAGE_THRESHOLD_FIXED_CYCLES 8199
+#define COST_DAMAGE_CURVATURE_FIXED_CYCLES 4062
+#define COST_DAMAGE_CURVATURE_UNIT_CYCLES 2761
+#define COST_DAMAGE_CURVATURE_INNER_CYCLES 7456
+#define COST_DAMAGE_SUMS_FIXED_CYCLES 480
+#define COST_DAMAGE_SUMS_UNIT_CYCLES 1717
+#define COST_DAMAGE_SUMS_INNER_CYCLES 0
+#define COST_DAMAGE_THRESHOLD_FIXED_CYCLES 8186
 #define COST_DAMAGE_THRESHOLD_UNIT_CYCLES 0
 #define COST_DAMAGE_THRESHOLD_INNER_CYCLES 0
-#define COST_TGP_Q30_CONVERT_FIXED_CYCLES 561
-#define COST_TGP_Q30_CONVERT_UNIT_CYCLES 2250
+#define COST_TGP_Q30_CONVERT_FIXED_CYCLES 572
+#define COST_TGP_Q30_CONVERT_UNIT_CYCLES 2255
 #define COST_TGP_Q30_CONVERT_INNER_CYCLES 0
-#define COST_TGP_Q30_BACK_FIXED_CYCLES 90
-#define COST_TGP_Q30_BACK_UNIT_CYCLES 1679
-#define COST_TGP_Q30_BACK_INNER_CYCLES 127
-#define COST_TGP_Q30_FACTORS_FIXED_CYCLES 563
-#define COST_TGP_Q30_FACTORS_UNIT_CYCLES 1046
+#define COST_TGP_Q30_BACK_FIXED_CYCLES 543
+#define COST_TGP_Q30_BACK_UNIT_CYCLES 449
+#define COST_TGP_Q30_BACK_INNER_CYCLES 137
+#define COST_TGP_Q30_FACTORS_FIXED_CYCLES 554
+#define COST_TGP_Q30_FACTORS_UNIT_CYCLES 1047
 #define COST_TGP_Q30_FACTORS_INNER_CYCLES 0
-#define COST_TGP_Q30_BETA_FIXED_CYCLES 552
+#define COST_TGP_Q30_BETA_FIXED_CYCLES 547
 #define COST_TGP_Q30_BETA_UNIT_CYCLES 1115
 #define COST_TGP_Q30_BETA_INNER_CYCLES 0
-#define COST_TGP_Q30_MEAN_FIXED_CYCLES 570
-#define COST_TGP_Q30_MEAN_UNIT_CYCLES 59
+#define COST_TGP_Q30_MEAN_FIXED_CYCLES 615
+#define COST_TGP_Q30_MEAN_UNIT_CYCLES 54
 #define COST_TGP_Q30_MEAN_INNER_CYCLES 124
+#define COST_TGP_Q30_SETUP_FIXED_CYCLES 7481
+#define COST_TGP_Q30_SETUP_UNIT_CYCLES 1246
+#define COST_TGP_Q30_SETUP_INNER_CYCLES 0
+#define COST_DAMAGE_FLAGS_FIXED_CYCLES 455
+#define COST_DAMAGE_FLAGS_UNIT_CYCLES 305
+#define COST_DAMAGE_FLAGS_INNER_CYCLES 0
+#define COST_DAMAGE_SCALE_FIXED_CYCLES 610
+#define COST_DAMAGE_SCALE_UNIT_CYCLES 13802
+#define COST_DAMAGE_SCALE_INNER_CYCLES 0
 /* END FITTED CONSTANTS */
 
 /* Modelled cycles of a slice of `kind` (FIXED + UNIT units + INNER inner), saturating at

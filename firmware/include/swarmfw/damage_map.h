@@ -32,9 +32,9 @@
  * uint16): 1,250 + 400 + 128 bytes for the paper's plate.
  *
  * The job works in slices: COST_DAMAGE_NORM and COST_DAMAGE_DIFF by samples (each with its
- * prior evaluation), COST_DAMAGE_TILE_BEGIN by the tile's cells, COST_DAMAGE_SELECT by samples
+ * prior evaluation), COST_DAMAGE_SCALE by modes (norms, then scales), COST_DAMAGE_TILE_BEGIN by the tile's cells, COST_DAMAGE_SELECT by samples
  * scanned (inner: slots shifted), the tile GP's kinds, COST_DAMAGE_CURVATURE and
- * COST_DAMAGE_TILE_END by cells, COST_DAMAGE_THRESHOLD once.
+ * COST_DAMAGE_SUMS (pass 1) or COST_DAMAGE_FLAGS (pass 2) by cells, COST_DAMAGE_THRESHOLD once.
  */
 #ifndef SWARMFW_DAMAGE_MAP_H
 #define SWARMFW_DAMAGE_MAP_H

@@ -43,7 +43,8 @@
  * Memory (the arena): tgp_arena_bytes(n, r) while factoring; the factor is given back before the
  * grid is evaluated.
  *
- * The job works in slices (swarmfw/work.h). Q30: COST_TGP_SETUP, COST_TGP_Q30_CONVERT (by
+ * The job works in slices (swarmfw/work.h). Q30: COST_TGP_Q30_SETUP (by grid coordinates),
+ * COST_TGP_Q30_CONVERT (by
  * points), the navigation GP's COST_GP_CHOL_COLUMNS, COST_GP_CHOL_PIVOT and COST_GP_SOLVE_ROWS,
  * COST_TGP_Q30_BACK (by rows, inner: multiply-adds), COST_TGP_Q30_FACTORS (by exponentials of the
  * grid's x factors), COST_TGP_Q30_BETA (by points, per grid column), COST_TGP_Q30_MEAN (by
@@ -114,6 +115,7 @@ struct tgp_job {
 	uint32_t na;
 	uint32_t nb;
 	uint32_t wide;            /* 1: Q62, 0: Q30 */
+	float noise_ratio;
 	int32_t origin_x_um;
 	int32_t origin_y_um;
 	uint64_t kinv;            /* t_q58 = (d2_um2 kinv) >> 26 */

@@ -21,6 +21,8 @@ enum {
 	DJ_CURVATURE, /* that mode's curvature into the tile's D */
 	DJ_TILE_END,  /* pass 1: sums of D; pass 2: the flags */
 	DJ_THRESHOLD, /* between the passes */
+	DJ_NORMS_DONE, /* the norms and signs from the sums */
+	DJ_DSCALE_DONE, /* the differences' scales */
 	DJ_DONE
 };
 
@@ -501,10 +503,17 @@ int32_t damage_job_step(struct damage_job *job, struct work_budget *budget)
 					job->status = FW_ERR_NOT_FOUND;
 					return job->status;
 				}
-				norms_done(job);
-				job->pos = 0u;
-				job->phase = DJ_DMAX;
+				job->phase = DJ_NORMS_DONE;
 			}
+			break;
+		case DJ_NORMS_DONE:
+			if (!cost_affords(budget, COST_DAMAGE_SCALE, job->cfg.modes, 0u)) {
+				return FW_ERR_BUSY;
+			}
+			norms_done(job);
+			cost_charge(budget, COST_DAMAGE_SCALE, job->cfg.modes, 0u);
+			job->pos = 0u;
+			job->phase = DJ_DMAX;
 			break;
 		case DJ_DMAX:
 			st = sample_slice(job, budget, COST_DAMAGE_DIFF, dmax_samples, &done);
@@ -515,10 +524,18 @@ int32_t damage_job_step(struct damage_job *job, struct work_budget *budget)
 				return job_fail(job, st);
 			}
 			if (done) {
-				dscale_done(job);
-				job->pos = 0u;
-				job->phase = DJ_DSTORE;
+				job->phase = DJ_DSCALE_DONE;
 			}
+			break;
+		case DJ_DSCALE_DONE:
+			/* the scales need no root and no division: the kind's fixed part */
+			if (!cost_affords(budget, COST_DAMAGE_SCALE, 0u, 0u)) {
+				return FW_ERR_BUSY;
+			}
+			dscale_done(job);
+			cost_charge(budget, COST_DAMAGE_SCALE, 0u, 0u);
+			job->pos = 0u;
+			job->phase = DJ_DSTORE;
 			break;
 		case DJ_DSTORE:
 			st = sample_slice(job, budget, COST_DAMAGE_DIFF, dstore_samples, &done);
@@ -551,9 +568,9 @@ int32_t damage_job_step(struct damage_job *job, struct work_budget *budget)
 		case DJ_SELECT: {
 			const uint32_t total = job->samples->count;
 			if (job->pos < total) {
-				/* sized as if every sample shifted half the slots */
+				/* sized for the worst case, every sample shifting every slot */
 				units = cost_affordable_units(budget, COST_DAMAGE_SELECT,
-							      128u * job->cfg.tile_points, total - job->pos);
+							      256u * job->cfg.tile_points, total - job->pos);
 				if (units == 0u) {
 					return FW_ERR_BUSY;
 				}
@@ -606,12 +623,15 @@ int32_t damage_job_step(struct damage_job *job, struct work_budget *budget)
 			int32_t mean_exp = 0;
 			const uint32_t cells = (job->i1 - job->i0) * (job->j1 - job->j0);
 			(void)tgp_job_finish(&job->gp, &mean, &mean_exp);
-			units = cost_affordable_units(budget, COST_DAMAGE_CURVATURE, 0u, cells - job->pos);
+			units = cost_affordable_units(budget, COST_DAMAGE_CURVATURE,
+						      job->cfg.combine == DAMAGE_COMBINE_FROBENIUS ? 256u : 0u,
+						      cells - job->pos);
 			if (units == 0u) {
 				return FW_ERR_BUSY;
 			}
 			curvature_cells(job, units, mean, mean_exp);
-			cost_charge(budget, COST_DAMAGE_CURVATURE, units, 0u);
+			cost_charge(budget, COST_DAMAGE_CURVATURE, units,
+				    job->cfg.combine == DAMAGE_COMBINE_FROBENIUS ? units : 0u);
 			job->pos += units;
 			if (job->pos < cells) {
 				break;
@@ -625,12 +645,13 @@ int32_t damage_job_step(struct damage_job *job, struct work_budget *budget)
 		}
 		case DJ_TILE_END: {
 			const uint32_t cells = (job->i1 - job->i0) * (job->j1 - job->j0);
-			units = cost_affordable_units(budget, COST_DAMAGE_TILE_END, 0u, cells - job->pos);
+			const uint32_t kind = job->pass == 1u ? COST_DAMAGE_SUMS : COST_DAMAGE_FLAGS;
+			units = cost_affordable_units(budget, kind, 0u, cells - job->pos);
 			if (units == 0u) {
 				return FW_ERR_BUSY;
 			}
 			tile_end_cells(job, units);
-			cost_charge(budget, COST_DAMAGE_TILE_END, units, 0u);
+			cost_charge(budget, kind, units, 0u);
 			job->pos += units;
 			if (job->pos < cells) {
 				break;

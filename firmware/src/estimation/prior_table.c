@@ -171,13 +171,15 @@ int32_t prior_table_check_job_step(struct prior_table_check_job *job, struct wor
 		const uint32_t at = job->pos < CRC_HEADER_BYTES ? job->pos
 								 : job->pos + (WORDS_OFFSET - CRC_HEADER_BYTES);
 		const int32_t st = hal_nvm_read(job->hal, at, chunk, n);
+		if (st == FW_OK) {
+			job->crc = prior_table_crc32(job->crc, chunk, n);
+		}
 		cost_charge(budget, COST_PRIOR_CRC, n, 0u);
 		if (st != FW_OK) {
 			job->phase = 2u;
 			job->status = st;
 			break;
 		}
-		job->crc = prior_table_crc32(job->crc, chunk, n);
 		job->pos += n;
 	}
 	return job->status;

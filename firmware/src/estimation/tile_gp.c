@@ -298,23 +298,7 @@ int32_t tgp_job_begin(struct tgp_job *job, struct arena *a, const struct tgp_ker
 		.origin_y_um = origin_y_um, .phase = TGP_SETUP, .status = FW_ERR_BUSY,
 		.wide = tgp_wide(kernel->noise_ratio), .length_um = kernel->length_um,
 	};
-	if (!job->wide) {
-		/* the navigation GP's constants: sigma_v = 1, sigma_n = r (the mean needs only r) */
-		const struct gp_kernel k = {1.0f, (float)kernel->length_um * 1e-6f, kernel->noise_ratio};
-		if (gp_kernel_derive(&k, &job->fx) != FW_OK) {
-			job->phase = TGP_IDLE;
-			return FW_ERR_INVALID_ARG;
-		}
-		job->eps_bits = wide_bits_i64(job->fx.eps_q60 >> 28); /* eps as Q32 */
-		arena_mark(a, &job->mark);
-		return FW_OK;
-	}
-	/* the kernel's constants need no pass over anything: derive them now */
-	const uint64_t l = kernel->length_um;
-	job->kinv = div_pow2(58u + KINV_SHIFT, 2u * l * l, NULL);
-	job->eps_q62 = eps_q62_of(kernel->noise_ratio);
-	job->rho_q62 = ((int64_t)1 << 62) - job->eps_q62;
-	job->eps_bits = wide_bits_i64(job->eps_q62);
+	job->noise_ratio = kernel->noise_ratio;
 	arena_mark(a, &job->mark);
 	return FW_OK;
 }
@@ -332,6 +316,26 @@ static int32_t job_fail(struct tgp_job *job, int32_t status)
 static int64_t q24_of(const struct tgp_job *job, int64_t d_um)
 {
 	return (d_um * ((int64_t)1 << 24)) / (int64_t)job->length_um;
+}
+
+/* The kernel's constants (a slice's work, not begin's: long divisions). */
+static int32_t derive(struct tgp_job *job)
+{
+	if (!job->wide) {
+		/* the navigation GP's constants: sigma_v = 1, sigma_n = r (the mean needs only r) */
+		const struct gp_kernel k = {1.0f, (float)job->length_um * 1e-6f, job->noise_ratio};
+		if (gp_kernel_derive(&k, &job->fx) != FW_OK) {
+			return FW_ERR_INVALID_ARG;
+		}
+		job->eps_bits = wide_bits_i64(job->fx.eps_q60 >> 28); /* eps as Q32 */
+		return FW_OK;
+	}
+	const uint64_t l = job->length_um;
+	job->kinv = div_pow2(58u + KINV_SHIFT, 2u * l * l, NULL);
+	job->eps_q62 = eps_q62_of(job->noise_ratio);
+	job->rho_q62 = ((int64_t)1 << 62) - job->eps_q62;
+	job->eps_bits = wide_bits_i64(job->eps_q62);
+	return FW_OK;
 }
 
 static int32_t setup_q30(struct tgp_job *job)
@@ -770,12 +774,18 @@ int32_t tgp_job_step(struct tgp_job *job, struct work_budget *budget)
 		uint32_t macs;
 		int32_t st;
 		switch (job->phase) {
-		case TGP_SETUP:
-			if (!cost_affords(budget, COST_TGP_SETUP, 1u, 0u)) {
+		case TGP_SETUP: {
+			const int q30 = !job->wide && n != 0u;
+			const uint32_t kind = q30 ? COST_TGP_Q30_SETUP : COST_TGP_SETUP;
+			const uint32_t units = q30 ? job->na + job->nb : 1u;
+			if (!cost_affords(budget, kind, units, 0u)) {
 				return FW_ERR_BUSY;
 			}
-			st = (job->wide || n == 0u) ? setup(job) : setup_q30(job);
-			cost_charge(budget, COST_TGP_SETUP, 1u, 0u);
+			st = derive(job);
+			if (st == FW_OK) {
+				st = q30 ? setup_q30(job) : setup(job);
+			}
+			cost_charge(budget, kind, units, 0u);
 			if (st != FW_OK) {
 				return job_fail(job, st);
 			}
@@ -789,6 +799,7 @@ int32_t tgp_job_step(struct tgp_job *job, struct work_budget *budget)
 				job->phase = TGP_CONVERT;
 			}
 			break;
+		}
 		case TGP_CONVERT:
 			units = cost_affordable_units(budget, COST_TGP_CONVERT, 0u, n - job->i);
 			if (units == 0u) {

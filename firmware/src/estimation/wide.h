@@ -125,36 +125,52 @@ static inline __attribute__((always_inline)) int64_t w128_mul_q62(int64_t a, int
 	return (int64_t)((p.lo >> 62) | (p.hi << 2));
 }
 
+/* Bits of w (0 for 0): 1 + floor(log2 w), by halving (no loop over the bits). */
+static inline __attribute__((always_inline)) uint32_t wide_bits_u32(uint32_t w)
+{
+	uint32_t n = 0;
+	if (w >= (1u << 16)) {
+		n += 16u;
+		w >>= 16;
+	}
+	if (w >= (1u << 8)) {
+		n += 8u;
+		w >>= 8;
+	}
+	if (w >= (1u << 4)) {
+		n += 4u;
+		w >>= 4;
+	}
+	if (w >= (1u << 2)) {
+		n += 2u;
+		w >>= 2;
+	}
+	if (w >= 2u) {
+		n += 1u;
+		w >>= 1;
+	}
+	return n + w;
+}
+
+static inline __attribute__((always_inline)) uint32_t wide_bits_u64(uint64_t w)
+{
+	const uint32_t hi = (uint32_t)(w >> 32);
+	return hi != 0u ? 32u + wide_bits_u32(hi) : wide_bits_u32((uint32_t)w);
+}
+
 /* Bits of |a| (0 for 0): 1 + floor(log2 |a|). */
 static inline uint32_t w128_bits(struct w128 a)
 {
 	if (w128_negative(a)) {
 		a = w128_neg(a);
 	}
-	uint32_t n = 0;
-	uint64_t w = a.hi;
-	if (w != 0u) {
-		n = 64u;
-	} else {
-		w = a.lo;
-	}
-	while (w != 0u) {
-		w >>= 1;
-		n++;
-	}
-	return n;
+	return a.hi != 0u ? 64u + wide_bits_u64(a.hi) : wide_bits_u64(a.lo);
 }
 
 /* Bits of |v| for an int64 (0 for 0). */
 static inline uint32_t wide_bits_i64(int64_t v)
 {
-	uint64_t w = v < 0 ? 0u - (uint64_t)v : (uint64_t)v;
-	uint32_t n = 0;
-	while (w != 0u) {
-		w >>= 1;
-		n++;
-	}
-	return n;
+	return wide_bits_u64(v < 0 ? 0u - (uint64_t)v : (uint64_t)v);
 }
 
 #endif /* SWARMFW_ESTIMATION_WIDE_H */
