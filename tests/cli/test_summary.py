@@ -14,7 +14,8 @@ import pytest
 from host.mission import format_summary
 from host.mission.results import RunResult
 
-HEADERS = ["robot", "position (m)", "rate (Hz)", "band peaks (Hz)", "band SNR (dB)", "processing (ms)"]
+HEADERS = ["robot", "position (m)", "rate (Hz)", "band peaks (Hz)", "band SNR (dB)", "processing (ms)",
+           "held", "sync (µs)"]
 
 
 def listened(robot_id, position, rate_hz, peaks, snrs, processing_s, **extra):
@@ -37,8 +38,10 @@ def result(robot_results, robot_reports, plate=None):
 
 
 ROWS = [
-    listened(0, (0.25, 0.5), 333.333, [17.0523, 90.125], [63.44, 58.91], 0.1234),
-    listened(1, (1.0, 0.75), 333.333, [16.98, 89.9], [None, 71.0], 0.0875),
+    listened(0, (0.25, 0.5), 333.333, [17.0523, 90.125], [63.44, 58.91], 0.1234,
+             records_held=2, sync_errors_us=[12, -37]),
+    listened(1, (1.0, 0.75), 333.333, [16.98, 89.9], [None, 71.0], 0.0875,
+             records_held=1, sync_errors_us=[]),
 ]
 
 
@@ -79,6 +82,9 @@ def test_every_value_stands_under_its_own_header():
         assert [s for s in got_snr if s is not None] == pytest.approx(
             [s for s in want_snr if s is not None], abs=0.05)
         assert float(got["processing (ms)"]) == pytest.approx(r["processing_s"] * 1e3, abs=0.05)
+        assert int(got["held"]) == r["records_held"]
+        worst = max((abs(e) for e in r["sync_errors_us"]), default=None)
+        assert got["sync (µs)"] == ("-" if worst is None else str(worst))
         # left-aligned cells begin under their header, right-aligned ones end under it
         for name, start in zip(HEADERS[1:5], starts[1:5]):
             if name == "rate (Hz)":
