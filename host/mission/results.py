@@ -28,9 +28,17 @@ class RunResult:
     robot_results: list[dict[str, Any]] = field(default_factory=list)
     plate: dict[str, Any] = field(default_factory=dict)
     radio: dict[str, Any] = field(default_factory=dict)  # the medium's statistics
+    # The listen mission's sharing (None for other missions): the fraction of the swarm's
+    # records (rounds x robots) each robot holds, its own included, least and mean; the
+    # largest |stamp - true time| of a record's sample 0 over every record of every robot.
+    completeness_min: float | None = None
+    completeness_mean: float | None = None
+    sync_error_us: int | None = None
     # For recordings, not for metrics.json:
     traces: list[Any] = field(default_factory=list, repr=False)
     modes: Any = field(default=None, repr=False)
+    frames: list[Any] = field(default_factory=list, repr=False)  # the medium's FrameRecords kept
+    station_xy: tuple[float, float] = field(default=(0.5, 0.5), repr=False)
 
     def any_result(self) -> bool:
         """True when at least one robot did its mission (listen: its band record exists; any
@@ -51,9 +59,12 @@ class RunResult:
 
     def metrics(self) -> dict[str, Any]:
         data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if f.name not in ("traces", "modes")}
+                if f.name not in ("traces", "modes", "frames", "station_xy")}
         if not self.robot_results:
             data.pop("robot_results")
+        if self.completeness_min is None:  # not a mission that shares records
+            for name in ("completeness_min", "completeness_mean", "sync_error_us"):
+                data.pop(name)
         return data
 
 

@@ -10,7 +10,7 @@ from typing import Any
 from host.binding import status_name
 from host import __version__
 from host.config import Config, config_to_dict
-from host.mission.references import listen_result
+from host.mission.references import listen_result, record_stamps
 from host.mission.results import RunResult
 from host.mission.setup import MissionSetup, build_mission
 from host.progress import Progress
@@ -39,15 +39,19 @@ def robot_report(index: int, setup: MissionSetup) -> dict[str, Any]:
 
 def run_mission(config: Config, scenario: Any = None, show_progress: bool = True,
                 cache_dir: Path | None = None,
-                log_sink: Callable[[int, LogLine], None] | None = None) -> RunResult:
+                log_sink: Callable[[int, LogLine], None] | None = None,
+                frame_trace: int = 0) -> RunResult:
     """Run the mission ``config`` describes on ``scenario`` (default: the paper's plate).
 
     Deterministic in the seed: the same configuration and scenario give the same result.
     ``cache_dir``: where plate modes are cached (default: host.sim.plate's). ``log_sink`` gets
-    every firmware log line as it is written, with the robot's index.
+    every firmware log line as it is written, with the robot's index. ``frame_trace``: keep
+    the latest this many radio frames of the medium in ``RunResult.frames`` (recordings).
     """
+    if not isinstance(frame_trace, int) or frame_trace < 0:
+        raise ValueError(f"frame_trace must be an integer >= 0, got {frame_trace!r}")
     setup = build_mission(config, scenario, progress=show_progress, cache_dir=cache_dir,
-                          log_sink=log_sink)
+                          log_sink=log_sink, frame_trace=frame_trace)
     mission = config.mission
     until_us = round(mission.duration_s * 1e6)
     progress = Progress(until_us, f"{mission.robots} robots", enabled=show_progress)
@@ -66,13 +70,34 @@ def run_mission(config: Config, scenario: Any = None, show_progress: bool = True
         scenario=setup.scenario.to_dict(),
         firmware_steps=sum(r["steps"] for r in reports), events=events, robot_reports=reports,
         plate=setup.plate.summary(), radio=setup.medium.metrics(0, setup.scheduler.now_us),
-        modes=setup.plate.modes)
+        modes=setup.plate.modes, frames=list(setup.medium.frames or ()),
+        station_xy=setup.station_xy)
     if config.firmware.mission == "listen":
         for index, robot in enumerate(setup.robots):
             robot_result, trace = listen_result(index, setup.positions[index], robot.firmware,
                                                 setup.devices[index].imu,
                                                 config.firmware.imu.accel_range,
                                                 setup.devices[index].hardware.robot_clock)
+            robot_result.update(sharing_result(setup, index))
             result.robot_results.append(robot_result)
             result.traces.append(trace)
+        completeness = [r["completeness"] for r in result.robot_results]
+        result.completeness_min = min(completeness)
+        result.completeness_mean = sum(completeness) / len(completeness)
+        errors = [abs(e) for r in result.robot_results for e in r["sync_errors_us"]]
+        result.sync_error_us = max(errors) if errors else None
     return result
+
+
+def sharing_result(setup: MissionSetup, index: int) -> dict[str, Any]:
+    """What robot ``index`` holds of the swarm's records, and how well it stamped its own:
+    ``records_held`` (its own included), ``completeness`` (records_held over rounds x robots),
+    per record the error of its stamp (swarm time of sample 0) against the truth, in µs, and
+    whether the stamp came from the DATA_RDY edge."""
+    robot = setup.robots[index]
+    held = robot.firmware.report().records_held
+    expected = setup.config.firmware.listen.rounds * setup.config.mission.robots
+    stamps = record_stamps(robot.firmware, setup.devices[index].imu, setup.record_starts_us[index])
+    return {"records_held": held, "completeness": held / expected,
+            "sync_errors_us": [s.error_us for s in stamps],
+            "stamps_exact": [s.exact for s in stamps]}

@@ -294,7 +294,10 @@ def test_the_same_burst_overflows_the_radio_fifo_when_the_interrupt_waits_for_th
     after = robot.firmware.report()
     received = after.radio_rx_packets - before.radio_rx_packets
     assert robot.cpu.irqs_deferred > 0
-    assert lost > 0.05 * count
+    # How many are lost depends on where the burst's packets fall in the steps: 9 of 78 when
+    # the burst started 2 ms later (before the record's polls followed its DATA_RDY edge), 3
+    # now; the FIFO overflows either way.
+    assert lost >= 2
     assert received == count - lost  # what the FIFO kept was drained once the CPU was free
     assert after.radio_rx_ring_overflows == 0  # the RAM ring was never the bottleneck
     comms = robot.firmware.comms_report()

@@ -39,6 +39,9 @@
  * broadcast) stay free. */
 #define FW_SWARM_MAX 254u
 
+/* Rounds of a listen mission at most (fw_config.listen.rounds). */
+#define FW_LISTEN_ROUNDS_MAX 8u
+
 /* Sentinel for "no wake-up wanted": the robot waits for an interrupt. */
 #define FW_WAKE_NEVER HAL_WAKE_NEVER
 
@@ -97,6 +100,9 @@ struct fw_listen_config {
 	uint32_t first_record_ms; /* swarm time of the first record's start */
 	uint32_t period_ms;      /* between record starts; > the record and its processing */
 	uint32_t timeout_ms;     /* after the last record: done even if records are missing */
+	uint32_t share_slot_ms;  /* robots broadcast in turn: robot i's record goes i slots after
+				  * the round's record ends (+ processing), at most period / swarm
+				  * size each; 0..60000, 0: all at once */
 };
 
 /* Run-time configuration of one robot. fw_config_default() fills the paper's values;
@@ -212,10 +218,16 @@ struct fw_listen_report {
 	uint32_t record_bytes;    /* packed size of the band record: what a robot stores and sends */
 	uint32_t spectrum_bytes;  /* size of the full one-sided spectrum it replaces */
 	uint32_t reduction_ppm;   /* bins kept over bins of the spectrum, parts per million */
-	uint64_t record_start_us; /* the record's first sample is due one period after this */
+	uint64_t record_start_us; /* the FIFO started then; the record's sample 0 follows within a period */
 	uint64_t record_end_us;   /* the record is in RAM: the step after the one that read its end */
 	uint64_t ready_us;        /* the band record is done: the step after the one that finished it
 				   * (ready_us - record_end_us: the CPU time of the processing) */
+	/* Per round r < rounds_recorded: the swarm time of the record's sample 0 (its MPU6050
+	 * DATA_RDY edge on the synchronised clock), what its band record carries as start_us;
+	 * bit r of stamps_exact: from the edge (else estimated, within half a sample period). */
+	uint64_t first_sample_swarm_us[FW_LISTEN_ROUNDS_MAX];
+	uint32_t rounds_recorded;
+	uint32_t stamps_exact;
 };
 
 /*

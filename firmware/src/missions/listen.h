@@ -43,7 +43,8 @@ struct fw_listen {
 	struct bands_record bands;
 	uint32_t round;           /* the current round, 0-based (here: no padding before report) */
 	struct fw_listen_report report;
-	uint64_t start_swarm_us;  /* the current round's start, swarm time (what the broadcast says) */
+	uint64_t start_swarm_us;  /* the current round's start, swarm time (nominal: the broadcast
+				   * carries when the record's sample 0 was taken) */
 	uint32_t held_count;
 	uint8_t held[FW_SWARM_MAX]; /* bit r of held[s]: robot s's record of round r */
 	uint8_t processed;        /* 1 once the first band record is ready */
@@ -53,9 +54,12 @@ struct fw_listen {
 	uint8_t located;
 	uint8_t share_id;         /* link message id of the record being broadcast */
 	uint8_t sharing;          /* 1: share_id is in the outbox, `packed` must stay */
-	uint8_t reserved;
+	uint8_t share_pending;    /* 1: `packed` waits for its slot (share_at_local_us) */
 	uint16_t locate_seq;
-	uint16_t reserved2;
+	uint16_t share_bands_len; /* bytes of the packed bands in `packed` */
+	uint32_t share_round;     /* the round of the pending record */
+	uint64_t share_at_local_us; /* when the pending record goes out (its slot); across phases */
+	uint64_t first_sample_local_us[FW_LISTEN_ROUNDS_MAX]; /* each record's sample 0, local */
 	uint8_t packed[MSG_BAND_RECORD_MAX_BYTES]; /* the message broadcast, kept for its repair */
 	/* What only one phase needs: the phases never overlap, so they share the memory (last:
 	 * its 8-byte alignment then costs no padding before it). */
