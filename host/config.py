@@ -160,67 +160,74 @@ class SensorConfig:
                               f"{self.accel_noise_density_ug_rthz}")
 
 
-ESTIMATORS = ("reference", "fdd")
-COMBINATIONS = ("sum", "x", "y", "laplacian", "frobenius")  # host.estimation.curvature's
+ESTIMATORS = ("reference", "fdd")  # enum fw_estimator, in order
+COMBINATIONS = ("sum", "x", "y", "laplacian", "frobenius")  # enum damage_combine, in order
+# The paper's Table I (sigma_v, l m, sigma_n) of the two dominant modes.
+TABLE_I_KERNELS = ((104.4, 0.245, 4.82e-5), (40.51, 0.149, 4.56e-5))
 
 
 @dataclass(frozen=True)
-class EstimationSettings:
-    """The inspect mission's estimation and detection (docs/estimation.md §5): what each robot
-    computes on board, and what the host's float64 reference (detection_host) recomputes from the
-    same samples."""
+class InspectConfig:
+    """The inspect mission: exploration, then the mode values, the damage map and the z-scores
+    on board (``struct fw_inspect_config``; docs/inspect.md). Robot 0 is the stationary
+    reference robot; the others explore."""
 
     estimator: str = field(default="reference", metadata=_doc(
-        "mode values of a sample: reference (transmissibility against the stationary reference "
-        "robot's record of the same slot; valid under both time models) or fdd (the robot form of "
-        "the paper's FDD: every record projected on the reference robot's first record, broadcast "
-        "once; valid under the frozen time model only)"))
-    length_m: tuple[float, ...] = field(default=(0.1225, 0.0745), metadata=_doc(
-        "GP length scale l of each mode, m: the paper's Table I l (0.245, 0.149) halved, as the "
-        "paper does for detection", item=0.0))
-    noise_ratio: tuple[float, ...] = field(default=(0.2, 0.2), metadata=_doc(
-        "GP sigma_n / sigma_v of each mode (the mean depends on nothing else), 2^-24..16: 0.2 "
-        "detects (docs/estimation.md §4.2); the paper's Table I [4.62e-7, 1.13e-6] makes the GP "
-        "interpolate and detects nothing, and runs on board in the slower Q62 arithmetic",
-        item=0.0))
+        "mode values of a sample: reference (transmissibility against the reference robot's "
+        "record of the same slot, the records synchronised by the time beacons; valid under "
+        "both time models) or fdd (the paper's FDD in the robot's form: the record projected on "
+        "the reference robot's one record; valid under the frozen excitation only)"))
+    kernels: tuple[tuple[float, ...], ...] = field(default=TABLE_I_KERNELS, metadata=_doc(
+        "the GP of each mode, [sigma_v, l (m), sigma_n] (the paper's Table I; "
+        "`swarm-emu experiment detection --kernels` passes Stage II's)"))
+    length_factor: float = field(default=0.5, metadata=_doc(
+        "the robots' GP uses l x this (the paper halves each tuned length scale for detection)"))
+    noise_floor: float = field(default=0.2, metadata=_doc(
+        "the robots' GP uses sigma_n / sigma_v at least this (0: as the kernels say); 0.2 "
+        "detects, Table I's 4.6e-7 makes the GP interpolate and detects nothing "
+        "(docs/estimation.md §4.2); below 2^-5 the robots solve in the slower Q62 arithmetic"))
     theta_z: float = field(default=2.0, metadata=_doc(
-        "a cell is damaged when its damage index's z-score exceeds this (the paper: 2)"))
+        "theta_Z: a cell is damaged when the z-score of its damage index exceeds this"))
     combine: str = field(default="sum", metadata=_doc(
-        "how the x and y curvature changes make the damage index: sum (|d kxx| + |d kyy|), x, y, "
-        "laplacian (|d kxx + d kyy|) or frobenius"))
+        "how the x and y curvature changes make the damage index D: sum (|d kxx| + |d kyy|), "
+        "x, y, laplacian (|d kxx + d kyy|) or frobenius"))
     tile_cells: int = field(default=10, metadata=_doc(
-        "the on-board GP's tiles: squares of this many cells a side (1..20)"))
-    tile_reach_m: float = field(default=0.3, metadata=_doc(
-        "a tile's GP trains on samples up to this far outside the tile, m (0..1; 0.3 leaves no "
-        "seams: docs/estimation.md §4.7)"))
+        "the on-board GP's tiles: squares of this many cells (FE elements) a side, 1..20"))
     tile_points: int = field(default=64, metadata=_doc(
-        "a tile's GP trains on at most this many samples, the nearest (1..64; 60 at most with a "
-        "noise ratio below 2^-5, whose Q62 factor fills the arena)"))
+        "a tile's GP trains on at most this many samples, the nearest, 1..64 (fewer when the "
+        "arena cannot hold them: the check says how many)"))
+    tile_reach_mm: int = field(default=300, metadata=_doc(
+        "a tile's GP trains on samples up to this far outside the tile, mm (300 leaves no seams)"))
+    first_ms: int = field(default=3000, metadata=_doc(
+        "swarm time of the reference robot's first record, ms (the clock needs two beacons)"))
+    slot_ms: int = field(default=16000, metadata=_doc(
+        "reference estimator: records start at first_ms + k slot_ms (swarm time), every robot's "
+        "in the reference's slot; at least the record and 0.5 s"))
+    share_ms: int = field(default=2000, metadata=_doc(
+        "fdd: the reference robot broadcasts its record again this often, ms (a rover waits "
+        "for it after each of its records)"))
+    explore_ms: int = field(default=300_000, metadata=_doc(
+        "swarm time at which the exploration ends, ms: no record ends later; the robots then "
+        "compute their damage maps and send them to the base station"))
 
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATORS:
-            raise ConfigError(f"estimation.estimator: must be one of {', '.join(ESTIMATORS)}, "
+            raise ConfigError(f"firmware.inspect.estimator: must be one of {', '.join(ESTIMATORS)}, "
                               f"got {self.estimator!r}")
         if self.combine not in COMBINATIONS:
-            raise ConfigError(f"estimation.combine: must be one of {', '.join(COMBINATIONS)}, "
+            raise ConfigError(f"firmware.inspect.combine: must be one of {', '.join(COMBINATIONS)}, "
                               f"got {self.combine!r}")
-        if not 1 <= len(self.length_m) <= 4 or len(self.noise_ratio) != len(self.length_m):
-            raise ConfigError(f"estimation.noise_ratio: one per mode as estimation.length_m "
-                              f"({len(self.length_m)}), got {len(self.noise_ratio)}")
-        for i, value in enumerate(self.length_m):
-            if not (math.isfinite(value) and 1e-3 <= value <= 10.0):
-                raise ConfigError(f"estimation.length_m[{i}]: must be 0.001..10, got {value}")
-        for i, value in enumerate(self.noise_ratio):
-            if not (math.isfinite(value) and 2.0 ** -24 <= value <= 16.0):
-                raise ConfigError(f"estimation.noise_ratio[{i}]: must be 2^-24..16, got {value}")
-        if not (math.isfinite(self.theta_z) and 0 < self.theta_z <= 100):
-            raise ConfigError(f"estimation.theta_z: must be > 0 and at most 100, got {self.theta_z}")
-        if not 1 <= self.tile_cells <= 20:
-            raise ConfigError(f"estimation.tile_cells: must be 1..20, got {self.tile_cells}")
-        if not (math.isfinite(self.tile_reach_m) and 0 <= self.tile_reach_m <= 1.0):
-            raise ConfigError(f"estimation.tile_reach_m: must be 0..1, got {self.tile_reach_m}")
-        if not 1 <= self.tile_points <= 64:
-            raise ConfigError(f"estimation.tile_points: must be 1..64, got {self.tile_points}")
+        if not 1 <= len(self.kernels) <= 4:
+            raise ConfigError(f"firmware.inspect.kernels: one [sigma_v, l, sigma_n] per mode (1..4), "
+                              f"got {len(self.kernels)}")
+        for i, k in enumerate(self.kernels):
+            if len(k) != 3 or not all(math.isfinite(v) and v > 0 for v in k):
+                raise ConfigError(f"firmware.inspect.kernels[{i}]: must be [sigma_v, l, sigma_n], all "
+                                  f"finite and > 0, got {list(k)}")
+        for name in ("length_factor", "noise_floor", "theta_z"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ConfigError(f"firmware.inspect.{name}: must be finite and >= 0, got {value}")
 
 
 @dataclass(frozen=True)
@@ -317,6 +324,7 @@ class FirmwareConfig:
     bands: BandsConfig = field(default_factory=BandsConfig)
     radio: RadioConfig = field(default_factory=RadioConfig)
     listen: ListenConfig = field(default_factory=ListenConfig)
+    inspect: InspectConfig = field(default_factory=InspectConfig)
 
 
 @dataclass(frozen=True)
@@ -326,7 +334,6 @@ class Config:
     sensors: SensorConfig = field(default_factory=SensorConfig)
     radio: MediumConfig = field(default_factory=MediumConfig)
     base_station: BaseStationConfig = field(default_factory=BaseStationConfig)
-    estimation: EstimationSettings = field(default_factory=EstimationSettings)
     firmware: FirmwareConfig = field(default_factory=FirmwareConfig)
 
 

@@ -68,12 +68,23 @@ class Run(NamedTuple):
     cycles: int  # SAMD21 CPU cycles the call cost
 
 
+# Fields given by name whose struct fw_config member is the name's index (the C enum's order).
+_NAMED = {"estimator": ("reference", "fdd"),  # enum fw_estimator
+          "combine": ("sum", "x", "y", "laplacian", "frobenius")}  # enum damage_combine
+
+
 def _value_of(config: Any, name: str) -> Any:
     value = getattr(config, name)
     if name == "mission" and isinstance(value, str):
         if value not in MISSIONS:
             raise FirmwareConfigError("mission", value)
         return MISSIONS[value]
+    if name in _NAMED and isinstance(value, str):
+        if value not in _NAMED[name]:
+            raise FirmwareConfigError(name, value)
+        return _NAMED[name].index(value)
+    if isinstance(value, tuple) and value and isinstance(value[0], tuple):
+        return tuple(v for row in value for v in row)  # a table of rows: flattened, row by row
     return value
 
 
@@ -214,6 +225,33 @@ class FirmwareRobot:
             return None
         self._binding.call(code, "fw_listen_report_get")
         return report, record
+
+    def inspect_report(self) -> dict[str, Any] | None:
+        """The inspect mission's ``struct fw_inspect_report`` as a dict (None for another
+        mission). A debug probe."""
+        rep = ffi.new("struct fw_inspect_report *")
+        code = lib.fw_inspect_report_get(self._robot, rep)
+        if code == lib.FW_ERR_STATE:
+            return None
+        self._binding.call(code, "fw_inspect_report_get")
+        return {name: getattr(rep, name) for name, _ in ffi.typeof(rep[0]).fields}
+
+    def inspect_flags(self, cells: int) -> bytes | None:
+        """A rover's on-board damage map (the bitmap MSG_TYPE_DETECTION_MAP carries), None
+        before it is done. A debug probe."""
+        buf = ffi.new("uint8_t[]", max(1, (cells + 7) // 8))
+        code = lib.fw_inspect_flags_get(self._robot, buf, (cells + 7) // 8)
+        if code == lib.FW_ERR_STATE:
+            return None
+        self._binding.call(code, "fw_inspect_flags_get")
+        return bytes(ffi.buffer(buf, (cells + 7) // 8))
+
+    def inspect_d_out(self, cells: int) -> Any:
+        """Have a rover's map write D of every cell into a buffer (returned; keep it alive,
+        read it after the estimation: index i cells_y + j). A debug probe, for the score map."""
+        buf = ffi.new("float[]", cells)
+        self._binding.call(lib.fw_inspect_debug_d_out(self._robot, buf, cells), "fw_inspect_debug_d_out")
+        return buf
 
     def comms_report(self) -> Any:
         """The ``struct fw_comms_report`` (link counters, clock state). A debug probe."""

@@ -49,7 +49,15 @@
 enum fw_mission_id {
 	FW_MISSION_HEARTBEAT = 0, /* only the heartbeat; the devices are booted and watched */
 	FW_MISSION_LISTEN = 1,    /* stand still, record the plate, compute the band record, done */
-	FW_MISSION_COUNT = 2,
+	FW_MISSION_INSPECT = 3,   /* explore, take each sample's mode values, the damage map on board */
+	FW_MISSION_COUNT = 4,
+};
+
+/* The inspect mission's mode-value estimators (fw_inspect_config.estimator). */
+enum fw_estimator {
+	FW_ESTIMATOR_REFERENCE = 0, /* transmissibility against the reference's record of the slot */
+	FW_ESTIMATOR_FDD = 1,       /* projection on the reference's one record (frozen excitation) */
+	FW_ESTIMATOR_COUNT = 2,
 };
 
 /* The robot's devices, as bits of fw_report.degraded and of a phase's needs. */
@@ -105,6 +113,26 @@ struct fw_listen_config {
 				  * size each; 0..60000, 0: all at once */
 };
 
+/* The inspect mission (missions/inspect.h): robot 0 stands as the reference, the others explore,
+ * take each sample's mode values against the reference's records, and at explore_ms compute
+ * the damage map. The GP of mode m on board: l = kernels[3m + 1] length_factor, sigma_n /
+ * sigma_v = max(kernels[3m + 2] / kernels[3m], noise_floor). */
+struct fw_inspect_config {
+	float kernels[3 * BANDS_MAX]; /* per mode sigma_v, l (m), sigma_n (the paper's Table I) */
+	float length_factor;   /* the paper halves l for detection: 0.5 */
+	float noise_floor;     /* sigma_n / sigma_v at least this (0.2); 0: as the kernels say */
+	float theta_z;         /* flag cells with z > theta_z (2) */
+	uint32_t explore_ms;   /* swarm time: no record ends later; the estimation begins then */
+	uint16_t first_ms;     /* swarm time of the reference's first record */
+	uint16_t slot_ms;      /* reference: records start at first_ms + k slot_ms */
+	uint16_t share_ms;     /* fdd: the reference broadcasts its record again this often */
+	uint16_t tile_reach_mm; /* a tile's GP trains on samples up to this far outside it */
+	uint8_t estimator;     /* enum fw_estimator */
+	uint8_t combine;       /* enum damage_combine */
+	uint8_t tile_cells;    /* tiles of tile_cells x tile_cells cells, 1..20 */
+	uint8_t tile_points;   /* training points of a tile at most, 1..64 */
+};
+
 /* Run-time configuration of one robot. fw_config_default() fills the paper's values;
  * fw_init() refuses a configuration that fw_config_check() refuses. */
 struct fw_config {
@@ -116,6 +144,7 @@ struct fw_config {
 	struct fw_bands_config bands;
 	struct fw_radio_config radio;
 	struct fw_listen_config listen;
+	struct fw_inspect_config inspect;
 };
 
 /* What a robot is doing; reported by fw_report_get(). */
@@ -236,5 +265,54 @@ struct fw_listen_report {
  */
 int32_t fw_listen_report_get(const struct fw_robot *robot, struct fw_listen_report *report,
 			     struct bands_record *bands);
+
+/* What the inspect mission did (robot 0, the reference: `reference` 1 and its two counters). */
+struct fw_inspect_report {
+	uint32_t reference;           /* 1: the reference robot */
+	uint32_t reference_records;   /* reference: records taken */
+	uint32_t reference_broadcasts; /* reference: band records broadcast (fdd: the one, again) */
+	uint32_t reference_records_heard; /* rover: the reference's band records heard */
+	uint32_t samples_valued;      /* own samples with mode values */
+	uint32_t samples_unvalued;    /* own samples shared without (the reference record missed) */
+	uint32_t samples_held;        /* samples in the store, own and heard */
+	uint32_t samples_dropped;     /* refused by the full store */
+	uint32_t samples_refused;     /* another mode count */
+	uint32_t samples_late;        /* heard after the estimation began */
+	uint32_t values_failed;       /* reference records that could not be used */
+	int32_t last_values_status;   /* the last modal job's status */
+	int32_t last_dt_us;           /* its timing correction */
+	int32_t last_imag_ppm;        /* Im / Re of its first mode, ppm (near 0: a real mode) */
+	int32_t est_status;           /* FW_ERR_BUSY until the map is done; FW_OK; the failure */
+	uint32_t samples_used;        /* samples with values the map came from */
+	uint32_t tiles;               /* per pass */
+	uint32_t points_min;          /* training points of a tile, smallest and largest */
+	uint32_t points_max;
+	uint32_t passes_done;
+	uint32_t cells;
+	uint32_t cells_flagged;
+	float mean_d;                 /* of D over the cells; the threshold mean + theta_z std */
+	float std_d;
+	float threshold;
+	float max_d;
+	uint32_t map_sent;            /* 1: the base station acknowledged the map */
+	uint64_t est_start_us;        /* the estimation's first and last step (robot clock) */
+	uint64_t est_end_us;
+};
+
+/* The inspect mission's report. FW_ERR_STATE for another mission. */
+int32_t fw_inspect_report_get(const struct fw_robot *robot, struct fw_inspect_report *report);
+
+/* The map of a rover (bit (j cells_x + i) % 8 of byte / 8, as MSG_TYPE_DETECTION_MAP carries
+ * it) into flags[0..bytes). FW_ERR_STATE before the map is done or for the reference;
+ * FW_ERR_INVALID_ARG for NULL or too few bytes. */
+int32_t fw_inspect_flags_get(const struct fw_robot *robot, uint8_t *flags, uint32_t bytes);
+
+/* Tests and the host's score map: the map's pass 1 writes D of every cell to d[i cells_y + j]
+ * (count floats, the grid's cells). Set before the estimation begins; the buffer must outlive
+ * it. FW_ERR_STATE for another mission or the reference. */
+int32_t fw_inspect_debug_d_out(struct fw_robot *robot, float *d, uint32_t count);
+
+/* Bytes of the arena the estimation needs at most for a grid of `cells` cells. */
+uint32_t fw_inspect_arena_bytes(const struct fw_config *cfg, uint32_t cells);
 
 #endif /* SWARMFW_FW_H */

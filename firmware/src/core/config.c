@@ -4,7 +4,9 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "missions/inspect.h"
 #include "missions/listen.h"
+#include "swarmfw/damage_map.h"
 #include "swarmfw/config.h"
 #include "swarmfw/fft.h"
 #include "swarmfw/link.h"
@@ -32,6 +34,13 @@ void fw_config_default(struct fw_config *cfg)
 			  .listen_before_talk = 1u},
 		.listen = {.rounds = 3u, .first_record_ms = 3000u,
 			   .period_ms = 16000u, .timeout_ms = 10000u, .share_slot_ms = 500u},
+		/* Table I's kernels, l halved, sigma_n / sigma_v at least 0.2 (docs/estimation.md) */
+		.inspect = {.kernels = {104.4f, 0.245f, 4.82e-5f, 40.51f, 0.149f, 4.56e-5f},
+			    .length_factor = 0.5f, .noise_floor = 0.2f, .theta_z = 2.0f,
+			    .explore_ms = 300000u, .first_ms = 3000u, .slot_ms = 16000u,
+			    .share_ms = 2000u, .tile_reach_mm = 300u,
+			    .estimator = FW_ESTIMATOR_REFERENCE, .combine = DAMAGE_COMBINE_SUM,
+			    .tile_cells = 10u, .tile_points = 64u},
 	};
 }
 
@@ -204,6 +213,70 @@ static int32_t listen_check(const struct fw_config *cfg, const char **bad_field)
 	return FW_OK;
 }
 
+/* The inspect mission: a reference robot (robot 0) and at least one rover; a GP that the
+ * damage map takes (damage_config_check); slots that hold a record. */
+static int32_t inspect_check(const struct fw_config *cfg, const char **bad_field)
+{
+	const struct fw_inspect_config *c = &cfg->inspect;
+
+	if (c->estimator >= FW_ESTIMATOR_COUNT) {
+		return config_field_bad(bad_field, "inspect.estimator");
+	}
+	if (cfg->mission != FW_MISSION_INSPECT) {
+		return FW_OK; /* the rest depends on the record and the bands: checked when used */
+	}
+	if (cfg->swarm_size < 2u) {
+		return config_field_bad(bad_field, "swarm_size"); /* robot 0 is the reference */
+	}
+	if (c->slot_ms < cfg->imu.record_duration_ms + LISTEN_PROCESSING_MARGIN_MS) {
+		return config_field_bad(bad_field, "inspect.slot_ms");
+	}
+	if (c->share_ms < 100u) {
+		return config_field_bad(bad_field, "inspect.share_ms");
+	}
+	if (c->explore_ms > 86400000u) {
+		return config_field_bad(bad_field, "inspect.explore_ms");
+	}
+	if (!(c->length_factor > 0.0f && c->length_factor <= 10.0f)) {
+		return config_field_bad(bad_field, "inspect.length_factor");
+	}
+	if (!(c->noise_floor >= 0.0f && c->noise_floor <= 16.0f)) {
+		return config_field_bad(bad_field, "inspect.noise_floor");
+	}
+	for (uint32_t m = 0; m < cfg->bands.count && m < BANDS_MAX; m++) {
+		const float *k = &c->kernels[3u * m];
+		if (!(k[0] > 0.0f && k[0] < 1e30f && k[1] > 0.0f && k[1] < 1e3f && k[2] > 0.0f &&
+		      k[2] < 1e30f)) {
+			return config_field_bad(bad_field, "inspect.kernels");
+		}
+	}
+	struct damage_config dc;
+	fw_inspect_damage_config(cfg, &dc);
+	const char *bad = NULL;
+	if (damage_config_check(&dc, &bad) != FW_OK) {
+		if (bad != NULL && strcmp(bad, "length_um") == 0) {
+			return config_field_bad(bad_field, "inspect.kernels");
+		}
+		if (bad != NULL && strcmp(bad, "noise_ratio") == 0) {
+			return config_field_bad(bad_field, "inspect.noise_floor");
+		}
+		if (bad != NULL && strcmp(bad, "combine") == 0) {
+			return config_field_bad(bad_field, "inspect.combine");
+		}
+		if (bad != NULL && strcmp(bad, "theta_z") == 0) {
+			return config_field_bad(bad_field, "inspect.theta_z");
+		}
+		if (bad != NULL && strcmp(bad, "tile_cells") == 0) {
+			return config_field_bad(bad_field, "inspect.tile_cells");
+		}
+		if (bad != NULL && strcmp(bad, "tile_reach_um") == 0) {
+			return config_field_bad(bad_field, "inspect.tile_reach_mm");
+		}
+		return config_field_bad(bad_field, "inspect.tile_points");
+	}
+	return FW_OK;
+}
+
 int32_t fw_config_check(const struct fw_config *cfg, const char **bad_field)
 {
 	struct mpu6050_rate rate;
@@ -238,6 +311,9 @@ int32_t fw_config_check(const struct fw_config *cfg, const char **bad_field)
 	}
 	if (rc == FW_OK) {
 		rc = listen_check(cfg, bad_field);
+	}
+	if (rc == FW_OK) {
+		rc = inspect_check(cfg, bad_field);
 	}
 	if (rc == FW_OK && bad_field != NULL) {
 		*bad_field = NULL;
