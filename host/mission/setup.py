@@ -168,9 +168,10 @@ def solve_plate(config: Config, scenario: Any, progress: bool, cache_dir: Path |
 
 
 def radio_medium(config: Config, scheduler: Scheduler, world: World,
-                 station_xy: tuple[float, float]) -> SwarmMedium:
+                 station_xy: tuple[float, float], frame_trace: int = 0) -> SwarmMedium:
     """The shared medium of the [radio] section; radios are attached in robot order, the base
-    station (at ``station_xy``) last."""
+    station (at ``station_xy``) last. ``frame_trace``: how many of the latest frames the medium
+    keeps in its trace (for recordings; 0: none)."""
     radio = config.radio
     path = PathLoss(exponent=radio.path_loss_exponent, loss_at_1m_db=radio.path_loss_at_1m_db,
                     shadowing_sigma_db=radio.shadowing_sigma_db)
@@ -192,7 +193,7 @@ def radio_medium(config: Config, scheduler: Scheduler, world: World,
 
     return SwarmMedium(scheduler, np.random.default_rng([config.mission.seed, 0x2F4]), loss=loss,
                        capture_margin_db=radio.capture_margin_db, positions=position,
-                       path_loss=path, trace=0)
+                       path_loss=path, trace=frame_trace)
 
 
 def check_config(config: Config, scenario: Any = None) -> None:
@@ -271,6 +272,7 @@ class MissionSetup:
     batteries: list[Any] | None = None  # per robot (host.sim.world.Battery)
     # explore: every SNAPSHOT_PERIOD_US (t_us, poses (N, 3), ToF ranging (N, 3)), for recordings
     snapshots: list[tuple[int, np.ndarray, np.ndarray]] | None = None
+    station_xy: tuple[float, float] = (0.5, 0.5)  # where the base station's radio is, m
 
     @property
     def robots(self) -> list[SimRobot]:
@@ -302,10 +304,11 @@ def _snapshots(scheduler: Scheduler, world: Any, devices: list[RobotDevices]
 def build_mission(config: Config, scenario: Any = None, progress: bool = True,
                   cache_dir: Path | None = None,
                   log_sink: Callable[[int, LogLine], None] | None = None,
-                  robot_params: Any = None) -> MissionSetup:
+                  robot_params: Any = None, frame_trace: int = 0) -> MissionSetup:
     """The plate, the world, the medium and every robot of ``config`` on ``scenario``
     (default: the paper's intact plate); ``robot_params`` (host.sim.world.RobotParams, default
-    host/robot_params.toml) for every robot."""
+    host/robot_params.toml) for every robot. ``frame_trace``: frames the medium's trace keeps
+    (see radio_medium)."""
     from host.sim.plate import Scenario
     from host.sim.plate_source import PathCoefficients, RobotSource
     from host.sim.world import Battery, World, WorldConfig, load_robot_params
@@ -324,7 +327,8 @@ def build_mission(config: Config, scenario: Any = None, progress: bool = True,
                   config=WorldConfig(step_us=WORLD_STEP_US))
     place_robots(world, poses, config)
     # The base station looks down on the plate from above its centre.
-    medium = radio_medium(config, scheduler, world, (size[0] / 2, size[1] / 2))
+    station_xy = (size[0] / 2, size[1] / 2)
+    medium = radio_medium(config, scheduler, world, station_xy, frame_trace)
     sensor = Mpu6050Config(accel_noise_density_ug_rthz=config.sensors.accel_noise_density_ug_rthz)
     swarm = Swarm(scheduler)
     devices = []
@@ -364,4 +368,5 @@ def build_mission(config: Config, scenario: Any = None, progress: bool = True,
     station.start()
     snapshots = _snapshots(scheduler, world, devices) if _explores(config) else None
     return MissionSetup(config, scenario, plate, positions, scheduler, swarm, medium, devices,
-                        station, record_starts, started_s, world, batteries, snapshots)
+                        station, record_starts, started_s, world, batteries, snapshots,
+                        station_xy)

@@ -352,7 +352,7 @@ class BaseStation:
         self.messages: list[LoggedMessage] = []
         self.beacons_sent: list[tuple[int, int]] = []  # (swarm_us carried, seq)
         self.replies_sent = 0
-        self.replies_dropped = 0  # position requests not answered: the outbox was full
+        self.replies_dropped = 0  # requests not answered: the outbox was full (the robot asks again)
         self._ready = False
         self._inflight: str | None = None  # "link" or "beacon"
         self._beacon_due_us: int | None = None
@@ -436,8 +436,9 @@ class BaseStation:
         try:
             self.send(robot, reply)
         except OutboxFull:
-            # Busy: the request goes unanswered, as an overloaded supervisor's would; the
-            # robot asks again.
+            # Many robots asking at once fill the link's outbox: the request goes unanswered,
+            # as an overloaded supervisor's would; the robot asks again when its reply does not
+            # come (listen: every 200 ms), as it would if the reply were lost.
             self.replies_dropped += 1
             return
         self.replies_sent += 1

@@ -32,7 +32,7 @@ void fw_config_default(struct fw_config *cfg)
 			  .retry_delay_us = 500u, .repair = LINK_REPAIR_NACK, .repeat_count = 2u,
 			  .listen_before_talk = 1u},
 		.listen = {.rounds = 3u, .first_record_ms = 3000u,
-			   .period_ms = 16000u, .timeout_ms = 10000u},
+			   .period_ms = 16000u, .timeout_ms = 10000u, .share_slot_ms = 500u},
 		/* §V Stage I-III: r_t = 0.15 m, r_e = r_t + 0.1 m, s_t = 10, theta_x = 0.01 m,
 		 * l = 0.1 m, sigma_v = 1, sigma_n = 0.01, theta_Sigma = 0.025 (Stage II); §IV-D:
 		 * 1.5 body lengths (60 mm), U(0.05, 0.2) m, five avoidances. The robot's geometry is
@@ -213,6 +213,9 @@ static int32_t listen_check(const struct fw_config *cfg, const char **bad_field)
 	}
 	if (l->timeout_ms > 3600000u) {
 		return config_field_bad(bad_field, "listen.timeout_ms");
+	}
+	if (l->share_slot_ms > 60000u) {
+		return config_field_bad(bad_field, "listen.share_slot_ms");
 	}
 	return FW_OK;
 }

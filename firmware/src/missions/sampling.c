@@ -47,8 +47,13 @@ int32_t fw_sampling_record_begin(struct fw_robot *robot, struct fw_listen_report
 int32_t fw_sampling_record_poll(struct fw_robot *robot, uint64_t *drain_us, uint64_t now_us,
 				uint32_t irq_bits, uint64_t *wake_us)
 {
-	const bool imu_irq = (irq_bits & (1u << HAL_IRQ_IMU)) != 0u;
+	const uint8_t line = robot->dev.imu.cfg.irq_line;
+	const bool imu_irq = line < HAL_IRQ_COUNT && (irq_bits & (1u << line)) != 0u;
 
+	if (imu_irq) {
+		/* The interrupt's own time, not this step's: sample 0's DATA_RDY edge. */
+		(void)mpu6050_irq(&robot->dev.imu, fw_irq_last_us(&robot->irq, line));
+	}
 	if (now_us < *drain_us && !imu_irq) {
 		*wake_us = *drain_us < *wake_us ? *drain_us : *wake_us;
 		return FW_ERR_BUSY;

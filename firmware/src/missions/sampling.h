@@ -53,7 +53,9 @@ int32_t fw_sampling_record_begin(struct fw_robot *robot, struct fw_listen_report
 				 uint64_t *drain_us, uint64_t now_us);
 
 /*
- * Drains the FIFO when due (*drain_us) or on the IMU's interrupt (`irq_bits`). FW_ERR_BUSY
+ * Drains the FIFO when due (*drain_us) or on the IMU's interrupt (`irq_bits`), whose time
+ * (the ISR's, not this step's) goes to the driver to stamp sample 0 (swarmfw/mpu6050.h: rec.
+ * first_sample_us and rec.stamp once the record is complete). FW_ERR_BUSY
  * with *wake_us lowered while recording, FW_OK when the record is complete (in RAM once this
  * step's FIFO reads are over), else the driver's failure.
  */
