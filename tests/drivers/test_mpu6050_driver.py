@@ -230,8 +230,9 @@ def test_a_record_holds_the_normal_axis_at_the_real_rate():
     # No gap or jump anywhere (after the DLPF's start-up transient: the filter started when the
     # boot configured it, just before the record).
     assert np.abs(g - basis @ coef)[10:].max() < 3e-4
-    # The driver's polls kept the FIFO at most half full: about 85 samples per poll.
-    assert rig.polls <= 999 // 85 + 2
+    # Each poll read at most one 12-frame burst (1.7 ms of the bus): ceil(999 / 12) polls,
+    # and the count reads at half FIFO (every 85 samples) break a burst or two more.
+    assert -(-999 // 12) <= rig.polls <= -(-999 // 12) + 999 // 85 + 2
 
 
 FIFO_BYTES_DATASHEET = 1024  # [PS] 7.17: "1024-byte FIFO buffer"
@@ -254,11 +255,12 @@ def test_the_driver_asks_to_wake_when_the_fifo_is_half_full(requested_hz):
     while rc == lib.FW_ERR_BUSY:
         rig.clock.now_us = rig.next[0]
         at_wake = rig.model.fifo_count(rig.clock.now_us)  # what the driver finds when it wakes
-        remaining_bytes = (n - rig.dev.rec.filled) * ACCEL_FRAME_BYTES
         assert at_wake <= half, f"wake-up {wakes}: {at_wake} bytes in the FIFO"
-        assert at_wake >= min(half - ACCEL_FRAME_BYTES + 1, remaining_bytes), f"wake-up {wakes}"
+        if rig.dev.rec.backlog == 0:  # a wake-up for a count read, not the next burst
+            remaining_bytes = (n - rig.dev.rec.filled) * ACCEL_FRAME_BYTES
+            assert at_wake >= min(half - ACCEL_FRAME_BYTES + 1, remaining_bytes), f"wake-up {wakes}"
+            wakes += 1
         rc = lib.mpu6050_record_poll(rig.dev, rig.clock.now_us, rig.next)
-        wakes += 1
     assert rc == lib.FW_OK and wakes >= n * ACCEL_FRAME_BYTES // half
 
 
@@ -341,8 +343,9 @@ def test_a_sensor_that_dies_during_a_record_ends_in_a_nack_fault():
     rig = booted(faults=faults)
     buf = ffi.new("int16_t[]", 1000)
     assert lib.mpu6050_record_start(rig.dev, buf, 1000, rig.clock.now_us) == lib.FW_OK
-    rig.clock.now_us += 100_000
+    rig.clock.now_us += 30_000  # 10 samples: one burst reads them, the next poll reads the count
     assert lib.mpu6050_record_poll(rig.dev, rig.clock.now_us, rig.next) == lib.FW_ERR_BUSY
+    assert rig.dev.rec.backlog == 0
     faults.dead = True
     before = rig.hardware.i2c.transactions
     rig.clock.now_us = rig.next[0]

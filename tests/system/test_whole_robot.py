@@ -161,7 +161,8 @@ def test_a_listen_robot_charges_its_kernels_in_steps_of_at_most_two_milliseconds
     assert report.longest_step_cycles > 0.9 * lib.WORK_STEP_KERNEL_CYCLES
     steps = round(results[0][0]["processing_s"] * 1e6 / (lib.WORK_STEP_KERNEL_CYCLES / 48))
     assert report.cycles > (steps - 5) * 0.9 * lib.WORK_STEP_KERNEL_CYCLES
-    assert setup.robots[0].cpu.longest_step_us < 15_000  # the longest: an IMU FIFO read over I2C
+    # Bus time included: the IMU's FIFO is read one 72-byte burst (1.7 ms of I2C) per step.
+    assert setup.robots[0].cpu.longest_step_us <= 2_000
 
 
 def test_a_heartbeat_robot_charges_no_kernel_cycles():

@@ -90,7 +90,9 @@
 #define MPU6050_RESET_RETRY_US 1000
 #define MPU6050_FIFO_BYTES 1024
 #define MPU6050_FRAME_BYTES 6 /* one FIFO sample: ACCEL_X, Y, Z, big-endian */
-#define MPU6050_FIFO_CHUNK_FRAMES 16 /* frames per FIFO burst read (96 bytes of scratch) */
+/* Frames per FIFO burst read, and per record poll: 72 bytes are 679 I2C bits at 400 kHz,
+ * 1.70 ms of the polled bus, so a poll stays within the 2 ms a step may take. */
+#define MPU6050_FIFO_CHUNK_FRAMES 12
 #define MPU6050_I2C_ATTEMPTS 3
 #define MPU6050_DLPF_CFG_MAX 7
 #define MPU6050_SMPLRT_DIV_MAX 255
@@ -182,6 +184,8 @@ struct mpu6050_record {
 	uint64_t start_us;   /* when the FIFO was (re)started; sample 0 follows within a period */
 	uint64_t first_sample_us; /* when sample 0 was taken, caller's clock (see `stamp`) */
 	uint64_t irq_us;     /* the INT edge handed over by mpu6050_irq() */
+	uint64_t count_us;   /* when FIFO_COUNT was last read */
+	uint32_t backlog;    /* frames that FIFO_COUNT showed and are not read yet */
 	uint32_t stamp;      /* enum mpu6050_stamp */
 	int16_t last;        /* last stored sample (stuck check) */
 	uint16_t run;        /* identical samples in a row (stuck check) */

@@ -482,25 +482,90 @@ static bool record_store(struct mpu6050_dev *dev, uint32_t frames)
 	return true;
 }
 
-/* Reads `frames` whole frames from FIFO_R_W in bursts of MPU6050_FIFO_CHUNK_FRAMES. */
-static int32_t record_drain(struct mpu6050_dev *dev, uint32_t frames)
+/* Reads one burst of the backlog from FIFO_R_W. */
+static int32_t record_drain(struct mpu6050_dev *dev)
 {
-	while (frames > 0u) {
-		uint32_t chunk = frames < MPU6050_FIFO_CHUNK_FRAMES ? frames : MPU6050_FIFO_CHUNK_FRAMES;
-		int32_t rc = reg_read(dev, REG_FIFO_R_W, dev->scratch, (uint16_t)(chunk * MPU6050_FRAME_BYTES),
-				      "FIFO_R_W");
-		if (rc != FW_OK) {
-			return rc;
-		}
-		if (!record_store(dev, chunk)) {
-			(void)hal_logf(dev->hal, HAL_LOG_ERROR, "mpu6050[%u]@0x%02x: output stuck at %d for %u samples",
-				       (uint32_t)dev->cfg.instance, (uint32_t)dev->cfg.addr7,
-				       (int32_t)dev->rec.last, (uint32_t)dev->rec.run);
-			return FW_ERR_DEVICE;
-		}
-		frames -= chunk;
+	struct mpu6050_record *rec = &dev->rec;
+	uint32_t chunk = rec->backlog < MPU6050_FIFO_CHUNK_FRAMES ? rec->backlog : MPU6050_FIFO_CHUNK_FRAMES;
+	int32_t rc = reg_read(dev, REG_FIFO_R_W, dev->scratch, (uint16_t)(chunk * MPU6050_FRAME_BYTES),
+			      "FIFO_R_W");
+
+	if (rc != FW_OK) {
+		return rc;
 	}
+	if (!record_store(dev, chunk)) {
+		(void)hal_logf(dev->hal, HAL_LOG_ERROR, "mpu6050[%u]@0x%02x: output stuck at %d for %u samples",
+			       (uint32_t)dev->cfg.instance, (uint32_t)dev->cfg.addr7,
+			       (int32_t)rec->last, (uint32_t)rec->run);
+		return FW_ERR_DEVICE;
+	}
+	rec->backlog -= chunk;
 	return FW_OK;
+}
+
+static int32_t record_finish(struct mpu6050_dev *dev)
+{
+	int32_t rc = FW_OK;
+
+	if (stamp_armed(&dev->rec)) {
+		rc = stamp_disarm(dev);
+		if (rc != FW_OK) {
+			return fault_enter(dev, rc);
+		}
+	}
+	if (dev->rec.stamp != MPU6050_STAMP_EXACT && dev->rec.stamp != MPU6050_STAMP_ESTIMATED) {
+		(void)hal_logf(dev->hal, HAL_LOG_INFO,
+			       "mpu6050[%u]@0x%02x: no DATA_RDY edge placed, first sample estimated",
+			       (uint32_t)dev->cfg.instance, (uint32_t)dev->cfg.addr7);
+		stamp_estimate(dev);
+	}
+	rc = fifo_stop(dev);
+	if (rc != FW_OK) {
+		return fault_enter(dev, rc);
+	}
+	dev->state = MPU6050_STATE_READY;
+	return FW_OK;
+}
+
+/* The FIFO as the driver knows it: the backlog, and what has arrived since the count. */
+static bool record_fifo_past_half(const struct mpu6050_dev *dev, uint64_t now_us)
+{
+	uint64_t arrived = (now_us - dev->rec.count_us) / dev->rate.period_us;
+
+	return dev->rec.backlog + arrived > FIFO_MAX_FRAMES / 2u;
+}
+
+/*
+ * One burst per poll while the FIFO is at most half full: what FIFO_COUNT showed is read over
+ * as many polls as it takes, each asking to be woken at once, so the interrupts and the other
+ * work of the robot come in between. A poll that comes late (the FIFO past half) reads all
+ * of it at once: a long step is better than a lost record. The FIFO only grows meanwhile,
+ * and an overflow stays latched in INT_STATUS for the next count read, which then restarts
+ * the record.
+ */
+static int32_t record_advance(struct mpu6050_dev *dev, uint64_t now_us, bool late,
+			      uint64_t stamp_wake_us, uint64_t *next_wake_us)
+{
+	do {
+		int32_t rc = record_drain(dev);
+		if (rc != FW_OK) {
+			return fault_enter(dev, rc);
+		}
+	} while (late && dev->rec.backlog > 0u);
+	if (dev->rec.filled < dev->rec.n_samples) {
+		uint64_t wake = now_us;
+		if (dev->rec.backlog == 0u) {
+			wake = record_next_wake(dev, dev->rec.count_us);
+			if (dev->rec.stamp == MPU6050_STAMP_RESOLVING && stamp_wake_us == HAL_WAKE_NEVER) {
+				/* The count that left sample 0 unplaced was read bursts ago: read another
+				 * half a period on, as stamp_resolve() asks. */
+				stamp_wake_us = now_us + dev->rate.period_us / 2u;
+			}
+		}
+		*next_wake_us = stamp_wake_us < wake ? stamp_wake_us : wake;
+		return FW_ERR_BUSY;
+	}
+	return record_finish(dev);
 }
 
 int32_t mpu6050_record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *next_wake_us)
@@ -517,6 +582,9 @@ int32_t mpu6050_record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *
 	}
 	if (dev->state != MPU6050_STATE_RECORDING) {
 		return FW_ERR_STATE;
+	}
+	if (dev->rec.backlog > 0u && !record_fifo_past_half(dev, now_us)) {
+		return record_advance(dev, now_us, false, HAL_WAKE_NEVER, next_wake_us);
 	}
 	int32_t rc = FW_OK;
 	if (dev->rec.stamp == MPU6050_STAMP_EDGE) {
@@ -549,33 +617,9 @@ int32_t mpu6050_record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *
 	if (dev->rec.stamp == MPU6050_STAMP_RESOLVING) {
 		stamp_resolve(dev, now_us, frames, &stamp_wake_us);
 	}
-	rc = record_drain(dev, frames < left ? frames : left);
-	if (rc != FW_OK) {
-		return fault_enter(dev, rc);
-	}
-	if (dev->rec.filled < dev->rec.n_samples) {
-		uint64_t wake = record_next_wake(dev, now_us);
-		*next_wake_us = stamp_wake_us < wake ? stamp_wake_us : wake;
-		return FW_ERR_BUSY;
-	}
-	if (stamp_armed(&dev->rec)) {
-		rc = stamp_disarm(dev);
-		if (rc != FW_OK) {
-			return fault_enter(dev, rc);
-		}
-	}
-	if (dev->rec.stamp != MPU6050_STAMP_EXACT && dev->rec.stamp != MPU6050_STAMP_ESTIMATED) {
-		(void)hal_logf(dev->hal, HAL_LOG_INFO,
-			       "mpu6050[%u]@0x%02x: no DATA_RDY edge placed, first sample estimated",
-			       (uint32_t)dev->cfg.instance, (uint32_t)dev->cfg.addr7);
-		stamp_estimate(dev);
-	}
-	rc = fifo_stop(dev);
-	if (rc != FW_OK) {
-		return fault_enter(dev, rc);
-	}
-	dev->state = MPU6050_STATE_READY;
-	return FW_OK;
+	dev->rec.backlog = frames < left ? frames : left;
+	dev->rec.count_us = now_us;
+	return record_advance(dev, now_us, frames > FIFO_MAX_FRAMES / 2u, stamp_wake_us, next_wake_us);
 }
 
 int32_t mpu6050_record_stop(struct mpu6050_dev *dev)
