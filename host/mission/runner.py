@@ -53,6 +53,11 @@ def run_mission(config: Config, scenario: Any = None, show_progress: bool = True
     setup = build_mission(config, scenario, progress=show_progress, cache_dir=cache_dir,
                           log_sink=log_sink, frame_trace=frame_trace)
     mission = config.mission
+    inspect_run = None
+    if config.firmware.mission == "inspect":
+        from host.mission import inspect
+
+        inspect_run = inspect.prepare(setup, cache_dir=cache_dir, progress=show_progress)
     until_us = round(mission.duration_s * 1e6)
     progress = Progress(until_us, f"{mission.robots} robots", enabled=show_progress)
     wall_start = time.perf_counter()
@@ -86,6 +91,24 @@ def run_mission(config: Config, scenario: Any = None, show_progress: bool = True
         result.completeness_mean = sum(completeness) / len(completeness)
         errors = [abs(e) for r in result.robot_results for e in r["sync_errors_us"]]
         result.sync_error_us = max(errors) if errors else None
+    if config.firmware.mission in ("explore", "inspect"):
+        from host.mission.exploration import exploration_result, exploration_trace
+
+        explored = exploration_result(setup, setup.scheduler.now_us)
+        result.exploration = explored.metrics
+        result.samples = explored.samples
+        result.trajectories = explored.trajectories
+        result.traces.append(exploration_trace(setup, explored))
+    if inspect_run is not None:
+        detection, added, per_robot = inspect.results(setup, inspect_run)
+        for name, value in added.items():
+            setattr(result, name, value)
+        result.robot_results = per_robot
+        result.score_map_host = (None if detection.host is None
+                                 else inspect._rounded(detection.host.z))
+        result.mode_samples = inspect.mode_samples(detection, inspect_run)
+        result.detection_result = detection
+        result.intact_modes = inspect_run.calibration.modes
     return result
 
 

@@ -316,6 +316,10 @@ class HeardFrame:
     data: bytes
 
 
+class OutboxFull(RuntimeError):
+    """The base station's link has no room for another message now."""
+
+
 @dataclass(frozen=True)
 class LoggedMessage:
     time_us: int
@@ -429,25 +433,23 @@ class BaseStation:
         reply = pack_message(lib.MSG_TYPE_POSITION_REPLY, robot_id=robot, seq=seq,
                              x_mm=int(round(x_mm)), y_mm=int(round(y_mm)), heading_cdeg=cdeg,
                              fix_us=now)
-        if not self._outbox_has_room():
-            # Many robots asking at once fill the link's outbox; a robot asks again when its
-            # reply does not come (listen: every 200 ms), as it would if the reply were lost.
+        try:
+            self.send(robot, reply)
+        except OutboxFull:
+            # Many robots asking at once fill the link's outbox: the request goes unanswered,
+            # as an overloaded supervisor's would; the robot asks again when its reply does not
+            # come (listen: every 200 ms), as it would if the reply were lost.
             self.replies_dropped += 1
             return
-        self.send(robot, reply)
         self.replies_sent += 1
-
-    def _outbox_has_room(self) -> bool:
-        state = ffi.new("uint32_t *")
-        busy = (lib.LINK_MSG_QUEUED, lib.LINK_MSG_SENDING, lib.LINK_MSG_REPAIR_WAIT)
-        return sum(1 for mid in self._keep if lib.link_message_state(self.link, mid, state) == lib.FW_OK
-                   and state[0] in busy) < lib.LINK_OUTBOX_ENTRIES
 
     def send(self, dest: int, message: bytes) -> int:
         """Queue a packed message (unicast, or broadcast with LINK_DEST_BROADCAST)."""
         buf = ffi.new("uint8_t[]", message)
         mid = ffi.new("uint8_t *")
         rc = lib.link_send(self.link, dest, buf, len(message), self.s.now_us, mid)
+        if rc == lib.FW_ERR_NO_MEMORY:
+            raise OutboxFull("link_send refused the message: the outbox is full")
         if rc != lib.FW_OK:
             raise RuntimeError(f"link_send refused the message: status {rc}")
         self._keep[int(mid[0])] = buf  # referenced by the outbox until it is done

@@ -64,6 +64,9 @@ enum inspect_phase {
 #define COPY_CYCLES_PER_BYTE 1u
 #define COPY_FIXED_CYCLES 200u
 
+/* The explore phases find their state at robot->m.explore: a rover's must lie there. */
+_Static_assert(offsetof(struct fw_inspect, u.rover.explore) == 0, "explore state first");
+
 static struct fw_inspect_rover *rover(struct fw_robot *robot)
 {
 	return &robot->m.inspect.u.rover;
@@ -254,7 +257,7 @@ static void reference_heard(struct fw_robot *robot, const struct msg_band_record
 static void inspect_on_message(struct fw_robot *robot, const struct link_message *raw,
 			       const struct msg *m, uint64_t now_us)
 {
-	if (is_reference(robot) || raw->sender_id >= robot->cfg.swarm_size) {
+	if (is_reference(robot)) {
 		return;
 	}
 	if (m->type == MSG_TYPE_BAND_RECORD) {
@@ -265,7 +268,7 @@ static void inspect_on_message(struct fw_robot *robot, const struct link_message
 	}
 	fw_mission_explore.on_message(robot, raw, m, now_us);
 	if (m->type == MSG_TYPE_SAMPLE && raw->sender_id != robot->cfg.robot_id &&
-	    raw->sender_id != INSPECT_REFERENCE_ID) {
+	    raw->sender_id != INSPECT_REFERENCE_ID && raw->sender_id < robot->cfg.swarm_size) {
 		sample_heard(robot, &m->u.sample);
 	}
 }

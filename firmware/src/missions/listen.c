@@ -241,35 +241,6 @@ static int32_t record_entry(struct fw_robot *robot, uint64_t now_us)
 	return FW_OK;
 }
 
-/* The record length and the band plan follow from the rate the IMU really runs at. */
-static int32_t record_begin(struct fw_robot *robot, uint64_t now_us)
-{
-	struct fw_listen *l = &robot->m.listen;
-	struct fw_listen_report *rep = &l->report;
-	const struct mpu6050_rate *rate = &robot->dev.imu.rate;
-	struct bands_plan plan; /* for the sizes; the bands job makes its own (union fw_listen_job) */
-	void *buf = NULL;
-
-	rep->sample_rate_mhz = rate->rate_mhz;
-	rep->samples = fw_record_samples(&robot->cfg, rate);
-	int32_t rc = fw_bands_plan_make(&robot->cfg, rate, &plan, &rep->nfft);
-	if (rc == FW_OK) {
-		rc = bands_record_size(&plan, &rep->record_bytes, &rep->spectrum_bytes,
-				       &rep->reduction_ppm);
-	}
-	if (rc == FW_OK) {
-		rc = arena_reset(&robot->arena);
-	}
-	if (rc == FW_OK) {
-		rc = arena_alloc(&robot->arena, rep->nfft * (uint32_t)sizeof(int16_t), 4u, &buf);
-	}
-	if (rc == FW_OK) {
-		rc = mpu6050_record_start(&robot->dev.imu, buf, rep->samples, now_us);
-	}
-	l->ph.record.wake_us = now_us;
-	return rc;
-}
-
 /* The record is full: the swarm time of its sample 0 (the MPU6050's DATA_RDY edge, see
  * swarmfw/mpu6050.h) as the clock stands now; converted again when the record goes out. */
 static void record_stamp(struct fw_robot *robot)
@@ -294,8 +265,6 @@ static void record_stamp(struct fw_robot *robot)
 static int32_t record_step(struct fw_robot *robot, uint64_t now_us, struct fw_phase_ctx *ctx)
 {
 	struct fw_listen *l = &robot->m.listen;
-	uint8_t imu_line = robot->dev.imu.cfg.irq_line;
-	bool imu_irq = (ctx->irq_bits & (1u << imu_line)) != 0u;
 
 	share_send_due(robot, now_us, &ctx->wake_us); /* the previous round's, in its slot */
 	if (robot->dev.imu.state != MPU6050_STATE_RECORDING) {
@@ -303,22 +272,14 @@ static int32_t record_step(struct fw_robot *robot, uint64_t now_us, struct fw_ph
 			wake_lower(ctx, l->ph.record.start_local_us);
 			return FW_PHASE_STAY;
 		}
-		int32_t rc = record_begin(robot, now_us);
+		int32_t rc = fw_sampling_record_begin(robot, &l->report, &l->ph.record.wake_us, now_us);
 		if (rc != FW_OK) {
 			return rc;
 		}
 	}
-	if (imu_irq) {
-		/* The interrupt's own time, not this step's: sample 0's DATA_RDY edge. */
-		(void)mpu6050_irq(&robot->dev.imu, fw_irq_last_us(&robot->irq, imu_line));
-	}
-	if (now_us < l->ph.record.wake_us && !imu_irq) {
-		wake_lower(ctx, l->ph.record.wake_us);
-		return FW_PHASE_STAY;
-	}
-	int32_t rc = mpu6050_record_poll(&robot->dev.imu, now_us, &l->ph.record.wake_us);
+	int32_t rc = fw_sampling_record_poll(robot, &l->ph.record.wake_us, now_us, ctx->irq_bits,
+					     &ctx->wake_us);
 	if (rc == FW_ERR_BUSY) {
-		wake_lower(ctx, l->ph.record.wake_us);
 		return FW_PHASE_STAY;
 	}
 	if (rc != FW_OK) {
@@ -328,121 +289,21 @@ static int32_t record_step(struct fw_robot *robot, uint64_t now_us, struct fw_ph
 	return FW_PHASE_NEXT; /* the record is in RAM once this step's FIFO reads are over */
 }
 
-/* ---- phase: mean removal, window, FFT, bands ---------------------------------------------- */
+/* ---- phase: mean removal, window, FFT, bands (missions/sampling.h) -------------------------- */
 
-/*
- * The record is processed by resumable jobs, one after the other (union fw_listen_job):
- * each step does what the step's budget affords and the next step goes on. A job that ends
- * hands its result to the next one, which begins in the same step; the plans (window, FFT,
- * bands) are made then, uncharged: about 1,000, 300 and 4,000 cycles on the target
- * (host/target_cost.py init_costs), one per step, within the 16,000 that WORK_STEP_CYCLES_MAX
- * keeps beyond WORK_STEP_KERNEL_CYCLES.
- */
-enum listen_stage {
-	STAGE_MEAN = 0, /* gravity and bias out, so the FFT's 16 bits go to the vibration */
-	STAGE_HANN = 1,
-	STAGE_FFT = 2,
-	STAGE_BANDS = 3,
-	STAGE_DONE = 4,
-};
-
-/* The record is complete in RAM: the step that read its last samples is over. */
 static int32_t process_entry(struct fw_robot *robot, uint64_t now_us)
 {
 	struct fw_listen *l = &robot->m.listen;
-	const struct mpu6050_record *rec = &robot->dev.imu.rec;
 
-	l->report.record_end_us = now_us;
-	l->report.restarts = rec->restarts;
-	l->report.record_start_us = rec->start_us;
-	l->stage = STAGE_MEAN;
-	return dsp_mean_job_begin(&l->ph.process.mean, rec->buf, l->report.samples);
-}
-
-/* The job of the current stage has ended: take its result and begin the next one. */
-static int32_t stage_next(struct fw_robot *robot)
-{
-	struct fw_listen *l = &robot->m.listen;
-	struct fw_listen_report *rep = &l->report;
-	union fw_listen_job *p = &l->ph.process;
-	int16_t *x = robot->dev.imu.rec.buf;
-	int32_t exp = 0;
-	int32_t rc;
-
-	switch (l->stage) {
-	case STAGE_MEAN: {
-		struct dsp_hann_q15 window;
-		rc = dsp_mean_job_finish(&p->mean, &rep->mean_raw);
-		if (rc == FW_OK) {
-			rc = dsp_hann_init_q15(&window, rep->samples);
-		}
-		if (rc == FW_OK) {
-			rc = dsp_hann_job_begin(&p->hann, &window, x, rep->nfft, 0);
-		}
-		break;
-	}
-	case STAGE_HANN: {
-		struct dsp_rfft_q15 fft;
-		rc = dsp_hann_job_finish(&p->hann, &exp);
-		if (rc == FW_OK) {
-			rc = dsp_rfft_init_q15(&fft, rep->nfft);
-		}
-		if (rc == FW_OK) {
-			rc = dsp_rfft_job_begin(&p->fft, &fft, x, exp);
-		}
-		break;
-	}
-	case STAGE_FFT: {
-		uint32_t nfft = 0u;
-		rc = dsp_rfft_job_finish(&p->fft, &exp);
-		if (rc == FW_OK) {
-			rc = fw_bands_plan_make(&robot->cfg, &robot->dev.imu.rate, &p->bands.plan, &nfft);
-		}
-		if (rc == FW_OK && nfft != rep->nfft) {
-			rc = FW_ERR_STATE; /* the IMU's rate changed under the record */
-		}
-		if (rc == FW_OK) {
-			rc = bands_select_job_begin(&p->bands.job, &p->bands.plan, x, exp, &l->bands);
-		}
-		break;
-	}
-	default: /* STAGE_BANDS */
-		rc = FW_OK;
-		break;
-	}
-	l->stage++;
-	return rc;
-}
-
-static int32_t stage_step(struct fw_robot *robot, struct work_budget *work)
-{
-	union fw_listen_job *p = &robot->m.listen.ph.process;
-
-	switch (robot->m.listen.stage) {
-	case STAGE_MEAN:
-		return dsp_mean_job_step(&p->mean, work);
-	case STAGE_HANN:
-		return dsp_hann_job_step(&p->hann, work);
-	case STAGE_FFT:
-		return dsp_rfft_job_step(&p->fft, work);
-	case STAGE_BANDS:
-		return bands_select_job_step(&p->bands.job, work);
-	default:
-		return FW_ERR_STATE;
-	}
+	return fw_sampling_process_begin(robot, &l->ph.process, &l->stage, &l->report, now_us);
 }
 
 static int32_t process_step(struct fw_robot *robot, uint64_t now_us, struct fw_phase_ctx *ctx)
 {
 	struct fw_listen *l = &robot->m.listen;
-	int32_t rc = FW_OK;
+	int32_t rc = fw_sampling_process_step(robot, &l->ph.process, &l->stage, &l->report, &l->bands,
+					      NULL, ctx->work);
 
-	while (rc == FW_OK && l->stage != STAGE_DONE) {
-		rc = stage_step(robot, ctx->work);
-		if (rc == FW_OK) {
-			rc = stage_next(robot);
-		}
-	}
 	if (rc == FW_ERR_BUSY) {
 		ctx->wake_us = now_us; /* more to do: at once, once this step's CPU time is spent */
 		return FW_PHASE_STAY;

@@ -11,6 +11,7 @@
 
 #include <stdint.h>
 
+#include "missions/sampling.h"
 #include "swarmfw/bands.h"
 #include "swarmfw/fft.h"
 #include "swarmfw/fw.h"
@@ -22,22 +23,6 @@
 /* Rounds of a listen mission at most. */
 #define FW_LISTEN_ROUNDS_MAX 8u
 
-
-/*
- * The processing of a record (phase "process"): mean removal, window, FFT and bands, each a
- * resumable job that goes on in the next step when the step's budget is spent. One job runs
- * at a time, so they share their memory; the band plan stays beside the bands job, which
- * reads it until it is done.
- */
-union fw_listen_job {
-	struct dsp_mean_job mean;
-	struct dsp_hann_job hann;
-	struct dsp_rfft_job fft;
-	struct {
-		struct bands_plan plan;
-		struct bands_select_job job;
-	} bands;
-};
 
 struct fw_listen {
 	struct bands_record bands;
@@ -72,7 +57,7 @@ struct fw_listen {
 			uint64_t wake_us;        /* when the record next wants the FIFO drained */
 			uint64_t start_local_us; /* the round's start, local time */
 		} record;
-		union fw_listen_job process; /* the job under way: see `stage` */
+		union fw_sampling_job process; /* the job under way: see `stage` (missions/sampling.h) */
 		uint64_t collect_until_us; /* after the last round: give up waiting then */
 	} ph;
 };

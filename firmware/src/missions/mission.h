@@ -66,5 +66,7 @@ const struct fw_mission *fw_mission_get(uint32_t id);
 
 extern const struct fw_mission fw_mission_heartbeat;
 extern const struct fw_mission fw_mission_listen;
+extern const struct fw_mission fw_mission_explore;
+extern const struct fw_mission fw_mission_inspect;
 
 #endif /* SWARMFW_MISSIONS_MISSION_H */
