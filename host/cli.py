@@ -49,10 +49,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         config = with_overrides(config, "mission", robots=args.robots, duration_s=args.duration,
                                 seed=args.seed)
         config = with_overrides(config, "firmware", mission=args.mission)
+        config = with_overrides(config, "plate", time_model=args.excitation)
+        config = with_overrides(config, "firmware.inspect", estimator=args.estimator)
         if args.loss is not None:
             config = with_overrides(config, "radio", loss_model="bernoulli", loss_probability=args.loss)
-        if args.rrd is not None and config.firmware.mission not in ("listen", "explore"):
-            return _error("--rrd needs the listen or the explore mission (--mission listen|explore)")
+        if args.rrd is not None and config.firmware.mission not in ("listen", "explore", "inspect"):
+            return _error("--rrd needs the listen, explore or inspect mission")
+        if args.estimator is not None and config.firmware.mission != "inspect":
+            return _error(f"--estimator is the inspect mission's (the mission is "
+                          f"{config.firmware.mission})")
         _run_outputs_checked(args)
         scenario = cli_plate.resolve_scenario(args.scenario) if args.scenario is not None else None
         with warnings.catch_warnings():
@@ -70,6 +75,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         if args.out is not None:
             print(f"metrics         {write_metrics(result, args.out)}")
+            if result.detection_result is not None:
+                from host.mission.report import write_report
+
+                figure, report = write_report(result.metrics(), result.detection_result,
+                                              result.scenario_spec, result.intact_modes, args.out)
+                print(f"damage map      {figure}")
+                print(f"report          {report}")
         if args.rrd is not None:
             path = write_run_recording(result, args.rrd)
             print(f"recording       {path} (open with: rerun {path})")
@@ -126,10 +138,17 @@ def build_parser() -> argparse.ArgumentParser:
         "each robot's band peaks and the SNR of its record against a float64 reference. With "
         "--out, write DIR/metrics.json; with --rrd, a Rerun recording.")
     run.add_argument("--mission", metavar="NAME",
-                     help=f"what the robots do: {', '.join(MISSIONS)} (default listen)")
+                     help=f"what the robots do: {', '.join(MISSIONS)} (default inspect)")
+    run.add_argument("--excitation", choices=("frozen", "continuous"),
+                     help="the plate's time model (plate.time_model): frozen (the paper's one "
+                     "record, every record coherent) or continuous (default: physical)")
+    run.add_argument("--estimator", choices=("fdd", "reference"),
+                     help="the inspect mission's mode values (firmware.inspect.estimator): fdd "
+                     "(frozen excitation only) or reference (default)")
     run.add_argument("--robots", type=int, metavar="N", help="number of robots (default 5)")
     run.add_argument("--duration", type=float, metavar="SECONDS",
-                     help="simulated time limit in seconds (default 60)")
+                     help="simulated time limit in seconds (default 600; the run ends when every "
+                     "robot is done)")
     run.add_argument("--seed", type=int, metavar="S", help="seed of every random process (default 0)")
     run.add_argument("--config", type=Path, metavar="FILE.toml", help="mission configuration file")
     run.add_argument("--scenario", metavar="FILE",
@@ -139,7 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="lose each radio frame at each receiver with probability P "
                      "(radio.loss_model = bernoulli, radio.loss_probability = P)")
     run.add_argument("--out", type=Path, metavar="DIR",
-                     help="write metrics.json here (files are written whole, replacing earlier ones)")
+                     help="write metrics.json here, and for the inspect mission damage_map.png "
+                     "and report.md (files are written whole, replacing earlier ones)")
     run.add_argument("--cache-dir", type=Path, metavar="DIR",
                      help="where solved plate modes are cached (default $SWARM_EMU_CACHE or "
                      "~/.cache/swarm-emu)")

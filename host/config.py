@@ -26,8 +26,9 @@ def _doc(text: str, **extra: Any) -> dict[str, Any]:
 @dataclass(frozen=True)
 class MissionConfig:
     robots: int = field(default=5, metadata=_doc("number of robots in the swarm (1..100)"))
-    duration_s: float = field(default=60.0, metadata=_doc(
-        "simulated time limit of the mission, s; the run ends earlier when every robot is done"))
+    duration_s: float = field(default=600.0, metadata=_doc(
+        "simulated time limit of the mission, s; the run ends earlier when every robot is done "
+        "(the default inspect mission: at about 430 s)"))
     seed: int = field(default=0, metadata=_doc("seed of every random process; same seed, same run"))
     positions_m: tuple[tuple[float, float], ...] = field(default=(), metadata=_doc(
         "[x, y] of each robot's start, m; empty: five default points that follow the plate's "
@@ -392,12 +393,15 @@ class FirmwareConfig:
 
     robot_id: int = field(default=0, metadata=_doc("assigned per robot by the mission", per_robot=True))
     swarm_size: int = field(default=1, metadata=_doc("set from mission.robots", per_robot=True))
-    mission: str = field(default="listen", metadata=_doc(
+    mission: str = field(default="inspect", metadata=_doc(
         "what the robots do: heartbeat (boot the devices, beat the LED), listen (stand still, "
         "synchronise the clock, record the plate listen.rounds times at swarm-wide instants, "
         "broadcast each band record, collect everyone's, done), explore (Algorithm 1: sample, "
         "broadcast, choose the next target by GP variance, drive there avoiding obstacles, "
-        "repeat until no target is left; see [firmware.navigation])"))
+        "repeat until no target is left; see [firmware.navigation]), inspect (the default: robot 0 "
+        "stands as the reference, the others explore; "
+        "each sample's mode values on board, the damage map and its z-scores on board at "
+        "firmware.inspect.explore_ms, sent to the base station)"))
     heartbeat: HeartbeatConfig = field(default_factory=HeartbeatConfig)
     imu: ImuConfig = field(default_factory=ImuConfig)
     bands: BandsConfig = field(default_factory=BandsConfig)

@@ -102,8 +102,10 @@ def results(setup: Any, run: InspectRun) -> tuple[DetectionResult, dict[str, Any
     per_robot, robot_metrics = [], []
     for index, robot in enumerate(setup.robots):
         report = robot.firmware.inspect_report() or {}
+        state = robot.firmware.report()
         entry: dict[str, Any] = {"robot_id": index,
-                                 "role": "reference" if index == REFERENCE_ROBOT else "rover"}
+                                 "role": "reference" if index == REFERENCE_ROBOT else "rover",
+                                 "state": state.state, "fault": state.fault, "phase": state.phase}
         if index == REFERENCE_ROBOT:
             entry.update(reference_records=report.get("reference_records", 0),
                          reference_broadcasts=report.get("reference_broadcasts", 0))
@@ -113,6 +115,7 @@ def results(setup: Any, run: InspectRun) -> tuple[DetectionResult, dict[str, Any
             "samples_valued", "samples_unvalued", "samples_held", "samples_dropped",
             "samples_late", "samples_used", "reference_records_heard", "tiles", "points_min",
             "points_max", "cells_flagged", "map_sent")})
+        entry["samples_taken"] = report["samples_valued"] + report["samples_unvalued"]
         entry["estimation"] = status_name(report["est_status"])
         entry["estimation_s"] = ((report["est_end_us"] - report["est_start_us"]) / 1e6
                                  if report["est_end_us"] else None)

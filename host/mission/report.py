@@ -106,7 +106,7 @@ def _num(v: Any, fmt: str = "{:.2f}") -> str:
 def report_markdown(metrics: dict[str, Any], detection, scenario) -> str:
     """report.md of a run from its metrics.json content and its DetectionResult."""
     cfg = metrics.get("config", {})
-    est = cfg.get("estimation", {})
+    est = cfg.get("firmware", {}).get("inspect", {})
     plate = metrics.get("plate", {})
     lines = ["# swarm-emu inspect run", ""]
     lines += ["## Configuration", "",
@@ -115,10 +115,11 @@ def report_markdown(metrics: dict[str, Any], detection, scenario) -> str:
               f"- excitation (time model) **{plate.get('time_model', '?')}**, estimator "
               f"**{est.get('estimator', '?')}**, sensor noise "
               f"{cfg.get('sensors', {}).get('accel_noise_density_ug_rthz', '?')} µg/√Hz",
-              f"- GP: l = {est.get('length_m')} m, σn/σv = {est.get('noise_ratio')}, θZ = "
-              f"{est.get('theta_z')}, combination {est.get('combine')}; tiles of "
-              f"{est.get('tile_cells')} cells, reach {est.get('tile_reach_m')} m, at most "
-              f"{est.get('tile_points')} points",
+              f"- GP kernels [σv, l, σn] {est.get('kernels')}, l × {est.get('length_factor')}, "
+              f"σn/σv ≥ {est.get('noise_floor')}; θZ = {est.get('theta_z')}, combination "
+              f"{est.get('combine')}; tiles of {est.get('tile_cells')} cells, reach "
+              f"{est.get('tile_reach_mm')} mm, at most {est.get('tile_points')} points; exploration "
+              f"until {est.get('explore_ms', 0) / 1000:g} s",
               f"- radio loss model {cfg.get('radio', {}).get('loss_model', '?')}", ""]
     if "calibration" in metrics:
         c = metrics["calibration"]
@@ -179,7 +180,7 @@ def write_report(metrics: dict[str, Any], detection, scenario, intact, out_dir: 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     title = (f"{metrics['robots']} robots, {metrics.get('plate', {}).get('time_model', '')} + "
-             f"{metrics.get('config', {}).get('estimation', {}).get('estimator', '')}, "
+             f"{metrics.get('config', {}).get('firmware', {}).get('inspect', {}).get('estimator', '')}, "
              f"seed {metrics['seed']}: {scenario_summary(scenario)}")
     figure = damage_map_figure(detection, scenario, intact, out_dir / "damage_map.png", title)
     report = out_dir / "report.md"

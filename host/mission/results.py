@@ -51,6 +51,7 @@ class RunResult:
     score_map_host: list[list[float]] | None = field(default=None, repr=False)
     detection_result: Any = field(default=None, repr=False)
     intact_modes: Any = field(default=None, repr=False)
+    scenario_spec: Any = field(default=None, repr=False)  # the Scenario object (report.md)
     traces: list[Any] = field(default_factory=list, repr=False)
     modes: Any = field(default=None, repr=False)
     samples: list[tuple[float, int, float, float]] = field(default_factory=list, repr=False)
@@ -80,7 +81,8 @@ class RunResult:
     def metrics(self) -> dict[str, Any]:
         data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                 if f.name not in ("traces", "modes", "samples", "trajectories", "frames", "station_xy",
-                                  "score_map_host", "detection_result", "intact_modes")}
+                                  "score_map_host", "detection_result", "intact_modes",
+                                  "scenario_spec")}
         if not self.robot_results:
             data.pop("robot_results")
         if not self.exploration:

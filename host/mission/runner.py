@@ -109,6 +109,7 @@ def run_mission(config: Config, scenario: Any = None, show_progress: bool = True
         result.mode_samples = inspect.mode_samples(detection, inspect_run)
         result.detection_result = detection
         result.intact_modes = inspect_run.calibration.modes
+        result.scenario_spec = setup.scenario
     return result
 
 

@@ -9,6 +9,39 @@ def _worst(errors: list[int]) -> str:
     return str(max(abs(e) for e in errors)) if errors else "-"
 
 
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.1f} %"
+
+
+def _detection_line(name: str, d: dict | None) -> str:
+    if not d or d.get("accuracy") is None:
+        return f"{name:<16}no map"
+    return (f"{name:<16}accuracy {_pct(d['accuracy'])} (flagging nothing: {_pct(d['baseline_accuracy'])}), "
+            f"precision {_pct(d['precision'])}, recall {_pct(d['recall'])}, detected "
+            f"{d['detected']:.1f} of {d['damages']} damages, {d['cells_flagged']:.0f} cells flagged")
+
+
+def _inspect_lines(result: RunResult) -> list[str]:
+    """The inspect mission: the samples, each rover's map, the means beside the host's."""
+    lines = [f"samples         {result.samples_shared} with mode values heard by the base station"
+             + ("" if not result.mode_mac else ", mode MAC " + ", ".join(f"{m:.4f}" for m in result.mode_mac))]
+    for r in result.robot_results:
+        if r["role"] == "reference":
+            lines.append(f"robot {r['robot_id']:>3}       reference: {r['reference_records']} records, "
+                         f"{r['reference_broadcasts']} broadcasts")
+            continue
+        d = r.get("detection")
+        agree = r.get("map_agreement", {}).get("cells_equal")
+        lines.append(f"robot {r['robot_id']:>3}       {r['samples_taken']} samples ({r['samples_unvalued']} "
+                     f"without values), map of {r['samples_used']} samples: {r['estimation']}"
+                     + ("" if d is None else f", {d['cells_flagged']} cells flagged, {d['detected']} of "
+                        f"{d['damages']} damages, {_pct(agree)} of cells as the host's")
+                     + f" ({r['map_source'] or 'no map'})")
+    lines.append(_detection_line("detection", result.detection))
+    lines.append(_detection_line("host reference", result.detection_host))
+    return lines
+
+
 def format_summary(result: RunResult) -> str:
     states: dict[str, int] = {}
     for report in result.robot_reports:
@@ -24,7 +57,7 @@ def format_summary(result: RunResult) -> str:
     if result.plate:
         lines.append("plate modes     " + ", ".join(f"{f:.2f} Hz" for f in result.plate["dominant_modes_hz"])
                      + " (dominant under uniform excitation)")
-    if result.robot_results:
+    if result.robot_results and result.detection is None:
         lines.append("robot  position (m)    rate (Hz)  band peaks (Hz)     band SNR (dB)  processing (ms)"
                      "  held  sync (µs)")
         for r in result.robot_results:
@@ -50,6 +83,8 @@ def format_summary(result: RunResult) -> str:
                          f"battery {100 * battery:.0f} %, at ({pose['x_m']:.3f}, {pose['y_m']:.3f}) m"
                          + (" (exploration done)" if r["exploration_done"] else "")
                          + (f", browned out at {r['brownout_s']:.1f} s" if r["brownout_s"] is not None else ""))
+    if result.detection is not None:
+        lines.extend(_inspect_lines(result))
     if result.completeness_min is not None:
         records = sum(len(r.get("sync_errors_us", [])) for r in result.robot_results)
         expected = result.config.get("firmware", {}).get("listen", {}).get("rounds", 0) * result.robots

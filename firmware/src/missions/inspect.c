@@ -287,6 +287,17 @@ static int32_t explore_step(struct fw_robot *robot, uint64_t now_us, struct fw_p
 	return fw_mission_explore.phases[robot->phase].step(robot, now_us, ctx);
 }
 
+/* After every leg (the motors are off): past explore_ms the exploration ends here. */
+static int32_t locate_step(struct fw_robot *robot, uint64_t now_us, struct fw_phase_ctx *ctx)
+{
+	int32_t rc = explore_step(robot, now_us, ctx);
+
+	if (rc == FW_PHASE_NEXT && swarm_of(robot, now_us) >= explore_end_swarm_us(&robot->cfg)) {
+		ctx->next = PH_WAIT_END;
+	}
+	return rc;
+}
+
 /* Phase 0 of both roles. */
 static int32_t boot_entry(struct fw_robot *robot, uint64_t now_us)
 {
@@ -683,6 +694,11 @@ static int32_t estimate_step(struct fw_robot *robot, uint64_t now_us, struct fw_
 
 /* ---- phase: the map to the base station ----------------------------------------------------- */
 
+/* The rovers end their estimations together: each sends its map in its own slot (by id), and
+ * a map the base station did not acknowledge goes again, MAP_TRIES times at most. */
+#define MAP_SLOT_US 400000u
+#define MAP_TRIES 3u
+
 static int32_t report_entry(struct fw_robot *robot, uint64_t now_us)
 {
 	struct fw_inspect_rover *r = rover(robot);
@@ -690,32 +706,37 @@ static int32_t report_entry(struct fw_robot *robot, uint64_t now_us)
 	const uint32_t cells = ea->table.cells_x * ea->table.cells_y;
 	void *p = NULL;
 
-	(void)now_us;
 	r->map_sending = 0u;
+	r->map_tries = 0u;
+	r->give_up_us = now_us + (uint64_t)robot->cfg.robot_id * MAP_SLOT_US;
 	if (cells > MSG_MAP_MAX_CELLS || (robot->dev.failed & (1u << FW_DEVICE_RADIO)) != 0u) {
-		return FW_OK; /* the map stays on board (the log has its figures) */
+		r->map_tries = MAP_TRIES; /* the map stays on board (the log has its figures) */
+		return FW_OK;
 	}
-	const uint32_t bytes = MSG_MAP_PREFIX_BYTES + (cells + 7u) / 8u;
-	int32_t rc = arena_alloc(&robot->arena, bytes, 4u, &p);
-	if (rc != FW_OK) {
-		return rc;
-	}
+	r->map_bytes = (uint16_t)(MSG_MAP_PREFIX_BYTES + (cells + 7u) / 8u);
+	int32_t rc = arena_alloc(&robot->arena, r->map_bytes, 4u, &p);
 	r->packed = (uint8_t *)p;
+	return rc;
+}
+
+static int32_t map_send(struct fw_robot *robot, uint64_t now_us)
+{
+	struct fw_inspect_rover *r = rover(robot);
+	struct est_arena *ea = (struct est_arena *)r->est;
+	const uint32_t cells = ea->table.cells_x * ea->table.cells_y;
 	const struct msg m = {.type = MSG_TYPE_DETECTION_MAP,
 			      .u.detection_map = {.cells_x = (uint16_t)ea->table.cells_x,
 						  .cells_y = (uint16_t)ea->table.cells_y,
 						  .first_cell = 0u, .cell_count = (uint16_t)cells,
 						  .encoding = MSG_MAP_BITMAP, .data = r->flags,
 						  .data_len = (uint16_t)((cells + 7u) / 8u)}};
-	rc = fw_comms_send(robot, FW_BASE_STATION_ID, &m, r->packed, (uint16_t)bytes, &r->map_id);
-	if (rc != FW_OK) {
-		(void)hal_logf(&robot->hal, HAL_LOG_WARNING, "robot %u: map not sent (%d)",
-			       robot->cfg.robot_id, rc);
-		return FW_OK;
-	}
-	r->map_sending = 1u;
-	work_charge(&robot->cpu.work, COPY_FIXED_CYCLES + COPY_CYCLES_PER_BYTE * bytes);
-	return FW_OK;
+
+	(void)now_us;
+	r->map_tries++;
+	work_charge(&robot->cpu.work, COPY_FIXED_CYCLES + COPY_CYCLES_PER_BYTE * r->map_bytes);
+	int32_t rc = fw_comms_send(robot, FW_BASE_STATION_ID, &m, r->packed, r->map_bytes, &r->map_id);
+	r->map_sending = rc == FW_OK ? 1u : 0u;
+	return rc;
 }
 
 static int32_t report_step(struct fw_robot *robot, uint64_t now_us, struct fw_phase_ctx *ctx)
@@ -723,13 +744,36 @@ static int32_t report_step(struct fw_robot *robot, uint64_t now_us, struct fw_ph
 	struct fw_inspect_rover *r = rover(robot);
 	uint32_t state = LINK_MSG_FREE;
 
-	if (r->map_sending != 0u && link_message_state(&robot->comms.link, r->map_id, &state) == FW_OK &&
-	    (state == LINK_MSG_QUEUED || state == LINK_MSG_SENDING || state == LINK_MSG_REPAIR_WAIT)) {
-		ctx->wake_us = earliest(ctx->wake_us, now_us + 100000u);
+	if (r->map_sending != 0u) {
+		if (link_message_state(&robot->comms.link, r->map_id, &state) == FW_OK &&
+		    (state == LINK_MSG_QUEUED || state == LINK_MSG_SENDING || state == LINK_MSG_REPAIR_WAIT)) {
+			ctx->wake_us = earliest(ctx->wake_us, now_us + 50000u);
+			return FW_PHASE_STAY;
+		}
+		r->map_sending = 0u;
+		if (state == LINK_MSG_DONE) {
+			r->rep.map_sent = 1u;
+			return FW_PHASE_DONE;
+		}
+		/* not acknowledged: again, a swarm's round of slots later */
+		r->give_up_us = now_us + (uint64_t)robot->cfg.swarm_size * MAP_SLOT_US;
+	}
+	if (r->map_tries >= MAP_TRIES) {
+		if (r->rep.map_sent == 0u && r->packed != NULL) {
+			(void)hal_logf(&robot->hal, HAL_LOG_WARNING,
+				       "robot %u: the base station did not acknowledge the map", robot->cfg.robot_id);
+		}
+		return FW_PHASE_DONE;
+	}
+	if (now_us < r->give_up_us) {
+		ctx->wake_us = earliest(ctx->wake_us, r->give_up_us);
 		return FW_PHASE_STAY;
 	}
-	r->rep.map_sent = r->map_sending != 0u && state == LINK_MSG_DONE ? 1u : 0u;
-	return FW_PHASE_DONE;
+	if (map_send(robot, now_us) != FW_OK) {
+		r->give_up_us = now_us + MAP_SLOT_US;
+	}
+	ctx->wake_us = earliest(ctx->wake_us, now_us + 50000u);
+	return FW_PHASE_STAY;
 }
 
 /* ---- the reference robot ------------------------------------------------------------------- */
@@ -920,7 +964,7 @@ static const struct fw_phase inspect_phases[PH_COUNT] = {
 	[PH_BACKOFF] = {.name = "backoff", .needs = NEEDS_IMU, .next = PH_LOCATE, .ranging = true,
 			.entry = explore_entry, .step = explore_step},
 	[PH_LOCATE] = {.name = "locate", .needs = 0u, .next = PH_SETTLE, .ranging = true,
-		       .entry = explore_entry, .step = explore_step},
+		       .entry = explore_entry, .step = locate_step},
 	[PH_SLOT] = {.name = "slot", .needs = 0u, .next = PH_RECORD, .entry = slot_entry,
 		     .step = slot_step},
 	[PH_VALUES] = {.name = "values", .needs = 0u, .next = PH_SHARE, .entry = values_entry,

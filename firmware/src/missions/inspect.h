@@ -74,6 +74,7 @@ struct fw_inspect_rover {
 	uint8_t ref_ready;         /* the reference's copy is in the arena */
 	uint8_t map_id;
 	uint8_t map_sending;
+	uint8_t map_tries;
 	uint8_t estimating;        /* the store serves the estimation: no more samples in it */
 	int32_t est_status;
 	struct damage_stats stats;
