@@ -251,6 +251,7 @@ class FirmwareRobot:
         read it after the estimation: index i cells_y + j). A debug probe, for the score map."""
         buf = ffi.new("float[]", cells)
         self._binding.call(lib.fw_inspect_debug_d_out(self._robot, buf, cells), "fw_inspect_debug_d_out")
+        self._d_out = buf  # the firmware writes into it: it lives as long as the robot
         return buf
     def explore_report(self) -> Any | None:
         """The explore mission's ``struct fw_explore_report`` (counters, pose estimate, the last

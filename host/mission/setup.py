@@ -62,6 +62,10 @@ def check_firmware_config(config: Config, plate_size_m: tuple[float, float] = (1
     try:
         FirmwareRobot(probe, fw)
     except FirmwareConfigError as exc:
+        if exc.field == "swarm_size" and config.firmware.mission == "inspect":
+            raise ConfigError(f"mission.robots: the inspect mission needs 2 robots at least (robot "
+                              f"0 is the stationary reference, the others explore), got "
+                              f"{config.mission.robots}") from None
         if exc.field in ("navigation.plate_x_mm", "navigation.plate_y_mm"):
             raise ConfigError(f"plate.size_m: a {plate_size_m[0]} m x {plate_size_m[1]} m plate is "
                               "beyond what the robots' navigation takes (0.1 .. 32 m a side)") from None

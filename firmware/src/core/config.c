@@ -268,6 +268,11 @@ static int32_t inspect_check(const struct fw_config *cfg, const char **bad_field
 	}
 	struct damage_config dc;
 	fw_inspect_damage_config(cfg, &dc);
+	for (uint32_t m = 0; m < dc.modes && m < BANDS_MAX; m++) {
+		if (dc.noise_ratio[m] > 0.0f && c->tile_points > tgp_points_max(dc.noise_ratio[m])) {
+			return config_field_bad(bad_field, "inspect.tile_points"); /* Q62: fewer */
+		}
+	}
 	const char *bad = NULL;
 	if (damage_config_check(&dc, &bad) != FW_OK) {
 		if (bad != NULL && strcmp(bad, "length_um") == 0) {
