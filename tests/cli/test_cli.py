@@ -33,7 +33,7 @@ def test_version(capsys):
 
 
 def test_a_run_that_ends_before_any_result_exits_1_and_says_why(tmp_path, capsys):
-    assert main(["run", "--robots", "2", "--duration", "1", "--quiet"]) == 1
+    assert main(["run", "--mission", "listen", "--robots", "2", "--duration", "1", "--quiet"]) == 1
     err = capsys.readouterr().err
     assert ("no robot produced a result: robot 0 was still in phase sync; robot 1 was still "
             "in phase sync after 1 s of simulated time") in err

@@ -69,7 +69,7 @@ def test_ctrl_c_exits_130_with_one_line_and_leaves_no_output(tmp_path):
 
 
 def test_a_run_on_a_shipped_damaged_case_says_what_it_ran(tmp_path, capsys):
-    assert main(["run", "--scenario", "case03", "--robots", "1", "--quiet", "--out",
+    assert main(["run", "--mission", "listen", "--scenario", "case03", "--robots", "1", "--quiet", "--out",
                  str(tmp_path)]) == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert len(metrics["scenario"]["damages"]) == 3
@@ -80,7 +80,7 @@ def test_a_run_on_a_shipped_damaged_case_says_what_it_ran(tmp_path, capsys):
 
 
 def test_every_top_level_metrics_key_is_documented_in_the_readme(tmp_path):
-    assert main(["run", "--robots", "1", "--quiet", "--out", str(tmp_path)]) == 0
+    assert main(["run", "--mission", "listen", "--robots", "1", "--quiet", "--out", str(tmp_path)]) == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     for key in metrics:
         assert f"`{key}`" in README, key
@@ -100,7 +100,7 @@ def test_clipped_samples_are_counted_and_reported(capsys):
 
     config = Config(mission=MissionConfig(robots=1, duration_s=30.0),
                     plate=PlateConfig(excitation_psd_m2_s3=0.3),
-                    firmware=updated(FirmwareConfig(), listen={"rounds": 1},
+                    firmware=updated(FirmwareConfig(mission="listen"), listen={"rounds": 1},
                                      imu={"record_duration_ms": 3000}))
     result = run_mission(config, show_progress=False)
     (r,), (trace,) = result.robot_results, result.traces
@@ -114,13 +114,14 @@ def test_clipped_samples_are_counted_and_reported(capsys):
 
 
 def test_a_faulted_robot_shows_its_last_log_lines():
-    from host.config import Config, MissionConfig
+    from host.config import Config, FirmwareConfig, MissionConfig
     from host.mission.runner import FAULT_LOG_LINES, robot_report
     from host.mission.setup import build_mission
     from host.mission import format_summary, run_mission
     from host.sim.devices.faults import I2cFaults
 
-    setup = build_mission(Config(mission=MissionConfig(robots=1, duration_s=1.0)), progress=False)
+    setup = build_mission(Config(mission=MissionConfig(robots=1, duration_s=1.0),
+                                 firmware=FirmwareConfig(mission="listen")), progress=False)
     setup.devices[0].imu.faults = I2cFaults(dead=True)
     setup.swarm.run(1_000_000)
     report = robot_report(0, setup)
@@ -129,7 +130,8 @@ def test_a_faulted_robot_shows_its_last_log_lines():
     assert report["last_log"] == [f"[{line.time_us / 1e6:.6f} s] {line.text}"
                                   for line in log[-FAULT_LOG_LINES:]]
     assert report["last_log"][-1].endswith("robot 0: fault -4 in phase imu_boot, stopped")
-    result = run_mission(Config(mission=MissionConfig(robots=1, duration_s=1.0)), show_progress=False)
+    result = run_mission(Config(mission=MissionConfig(robots=1, duration_s=1.0),
+                                firmware=FirmwareConfig(mission="listen")), show_progress=False)
     result.robot_reports[0] = report
     text = format_summary(result).splitlines()
     at = text.index("robot 0: fault FW_ERR_NACK in phase imu_boot; its last log lines:")

@@ -160,7 +160,7 @@ def test_the_firmware_names_its_missions():
     from host.binding.robot import MISSIONS
 
     assert MISSIONS == {"heartbeat": lib.FW_MISSION_HEARTBEAT, "listen": lib.FW_MISSION_LISTEN,
-                        "explore": lib.FW_MISSION_EXPLORE}
+                        "explore": lib.FW_MISSION_EXPLORE, "inspect": lib.FW_MISSION_INSPECT}
     assert lib.fw_mission_name(lib.FW_MISSION_COUNT) == ffi.NULL
 
 
@@ -174,6 +174,8 @@ def test_a_value_that_does_not_fit_the_c_field_is_a_config_error(clock):
 def _assert_same_fields(ctype, section, cvalue, path=""):
     import dataclasses
 
+    from host.binding.robot import _NAMED
+
     c_fields = sorted(name for name, _ in ctype.fields)
     assert c_fields == sorted(f.name for f in dataclasses.fields(section)), path
     for name, c_field in ctype.fields:
@@ -184,8 +186,14 @@ def _assert_same_fields(ctype, section, cvalue, path=""):
             continue
         if name == "mission":
             value = ffi.string(lib.fw_mission_name(value)).decode()
+        if name in _NAMED and isinstance(expected, str):  # a C enum given by name
+            expected = _NAMED[name].index(expected)
+        if isinstance(expected, tuple) and expected and isinstance(expected[0], tuple):
+            expected = tuple(v for row in expected for v in row)  # a table, row by row
         if isinstance(expected, tuple):
             value = tuple(value)[: len(expected)]
+            if c_field.type.item.cname == "float":
+                expected = tuple(float(ffi.cast("float", e)) for e in expected)
         if c_field.type.cname == "float":  # the Python default as the C float holds it
             expected = float(ffi.cast("float", expected))
         assert value == expected, f"{path}{name}"
@@ -194,7 +202,10 @@ def _assert_same_fields(ctype, section, cvalue, path=""):
 def test_python_config_and_c_struct_have_the_same_fields_and_defaults():
     cfg = ffi.new("struct fw_config *")
     lib.fw_config_default(cfg)
-    _assert_same_fields(ffi.typeof("struct fw_config"), FirmwareConfig(), cfg[0])
+    # The firmware's default is one robot's (swarm_size 1): the listen mission; a swarm's run
+    # defaults to the inspect mission, which needs two robots at least.
+    assert FirmwareConfig().mission == "inspect"
+    _assert_same_fields(ffi.typeof("struct fw_config"), FirmwareConfig(mission="listen"), cfg[0])
 
 
 def test_hal_calls_reach_the_robots_hardware(clock):

@@ -297,7 +297,7 @@ def test_a_standing_robot_hears_the_same_plate_whether_the_others_drive_or_not(m
         monkeypatch.setattr(mission_setup, "robot_firmware_config", per_robot)
         config = Config(mission=MissionConfig(robots=2, duration_s=12.0, seed=4, cpu_time=False,
                                               positions_m=((0.3, 0.3), (0.7, 0.7))),
-                        firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 4000},
+                        firmware=updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 4000},
                                          listen={"rounds": 1, "first_record_ms": 6000}))
         setup = build_mission(config, progress=False)
         setup.swarm.run(12_000_000)

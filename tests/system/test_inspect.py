@@ -179,3 +179,15 @@ def test_a_robot_without_its_calibration_table_stops_in_its_fault_state():
     good = setup.robots[2].firmware.report()
     assert good.state == "done" and good.fault == "FW_OK"
     assert len(run.d_buffers) == 2
+
+
+def test_every_metrics_key_of_an_inspect_run_is_documented_in_the_readme(frozen_fdd):
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    m = frozen_fdd.metrics()
+    for key in m:
+        assert f"`{key}`" in readme, key
+    for r in m["robot_results"]:
+        for key in r:
+            assert f"`{key}`" in readme, f"robot_results.{key}"

@@ -18,7 +18,7 @@ FIFO_FULL_US = 1024 // 6 * 3000
 def _record(jitter_us: int, seed: int, record_ms: int):
     config = Config(mission=MissionConfig(robots=1, seed=seed, duration_s=40.0, clock_ppm=0,
                                           wake_jitter_us=jitter_us),
-                    firmware=updated(FirmwareConfig(), listen={"rounds": 1},
+                    firmware=updated(FirmwareConfig(mission="listen"), listen={"rounds": 1},
                                      imu={"record_duration_ms": record_ms}))
     return run_mission(config, show_progress=False)
 

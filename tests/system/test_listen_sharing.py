@@ -25,7 +25,7 @@ def small(seed: int = 2, robots: int = 3, ppm: float = 30.0, **mission) -> Confi
     """Short records, two rounds: the sharing in a few hundred ms of wall time."""
     return Config(mission=MissionConfig(robots=robots, seed=seed, duration_s=20, clock_ppm=ppm,
                                         **mission),
-                  firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 1500},
+                  firmware=updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 1500},
                                    listen={"rounds": ROUNDS, "period_ms": 2500, "timeout_ms": 3000}))
 
 
@@ -87,7 +87,7 @@ def test_completeness_counts_what_each_robot_holds_of_the_swarm():
 
 def test_metrics_and_summary_carry_the_sharing(tmp_path, capsys):
     path = tmp_path / "m.toml"
-    path.write_text("[mission]\nrobots = 2\nduration_s = 20\n[firmware.imu]\nrecord_duration_ms = 1500\n"
+    path.write_text("[mission]\nrobots = 2\nduration_s = 20\n[firmware]\nmission = \"listen\"\n[firmware.imu]\nrecord_duration_ms = 1500\n"
                     "[firmware.listen]\nrounds = 2\nperiod_ms = 2500\ntimeout_ms = 3000\n")
     assert main(["run", "--config", str(path), "--quiet", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out

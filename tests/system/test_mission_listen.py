@@ -29,7 +29,7 @@ PAPER_F1_HZ, PAPER_F2_HZ = 16.56, 89.75  # DESIGN.md, measured on the 100 x 100 
 
 @pytest.fixture(scope="module")
 def default_run():
-    return run_mission(Config(), show_progress=False)
+    return run_mission(Config(firmware=FirmwareConfig(mission="listen")), show_progress=False)
 
 
 def test_default_mission_finishes_with_every_robot_done(default_run):
@@ -78,7 +78,7 @@ def test_the_record_is_what_the_sensor_felt(default_run):
 
 
 def test_metrics_carry_robot_results(tmp_path):
-    assert main(["run", "--robots", "2", "--seed", "3", "--quiet", "--out", str(tmp_path)]) == 0
+    assert main(["run", "--mission", "listen", "--robots", "2", "--seed", "3", "--quiet", "--out", str(tmp_path)]) == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert (metrics["robots"], metrics["seed"]) == (2, 3)
     assert metrics["plate"]["time_model"] == "continuous"
@@ -91,7 +91,7 @@ def test_metrics_carry_robot_results(tmp_path):
 
 
 def test_same_seed_same_records():
-    config = Config(mission=MissionConfig(robots=2, seed=5))
+    config = Config(mission=MissionConfig(robots=2, seed=5), firmware=FirmwareConfig(mission="listen"))
     first = run_mission(config, show_progress=False)
     second = run_mission(config, show_progress=False)
     for a, b in zip(first.traces, second.traces):
@@ -105,7 +105,7 @@ def test_same_seed_same_records():
 
 def test_robots_beyond_the_position_list_stand_on_the_plate():
     config = Config(mission=MissionConfig(robots=7, duration_s=1.0),
-                    firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 200}))
+                    firmware=updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 200}))
     result = run_mission(config, show_progress=False)
     positions = [r["position_m"] for r in result.robot_results]
     assert positions[:5] == [[0.5, 0.02], [0.25, 0.3], [0.75, 0.3], [0.3, 0.75], [0.7, 0.7]]
@@ -116,7 +116,7 @@ def test_robots_beyond_the_position_list_stand_on_the_plate():
 def test_random_positions_keep_their_margin_in_metres_on_any_plate():
     from host.mission import robot_positions
 
-    config = Config(mission=MissionConfig(robots=40))
+    config = Config(mission=MissionConfig(robots=40), firmware=FirmwareConfig(mission="listen"))
     for size in ((3.0, 0.4), (0.5, 0.5)):
         xy = np.array(robot_positions(config, size))[5:]
         assert np.all(xy >= 0.05) and np.all(xy <= np.array(size) - 0.05)
@@ -130,7 +130,7 @@ def test_frozen_records_read_the_segment_from_their_start():
     config = Config(mission=MissionConfig(robots=1, seed=4),
                     plate=dataclasses.replace(Config().plate, time_model="frozen"),
                     sensors=dataclasses.replace(Config().sensors, accel_noise_density_ug_rthz=0.0),
-                    firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 3000}))
+                    firmware=updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 3000}))
     trace = run_mission(config, show_progress=False).traces[0]
     field = PlateField(solve_modes(Scenario.default(), 12), ExcitationConfig(time_model="frozen"), seed=4)
     point = np.array([[0.5, 0.02]])  # robot 0's default point
@@ -178,7 +178,7 @@ def test_a_faulty_imu_puts_the_robot_in_its_fault_state(faults, expected):
     hardware = RobotHardware(clock=lambda: scheduler.now_us, seed=0)
     attach_mpu6050(hardware, SyntheticSource(), np.random.default_rng(0),
                    faults=faults)
-    robot = swarm.add(hardware, updated(FirmwareConfig(), imu={"record_duration_ms": 2000}))
+    robot = swarm.add(hardware, updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 2000}))
     swarm.run(until_us=5_000_000)
     report = robot.firmware.report()
     assert (report.state, report.fault) == ("fault", expected)
@@ -196,7 +196,7 @@ def test_two_processes_give_the_same_metrics_bit_for_bit(tmp_path):
     for run, hash_seed in enumerate(("1", "2")):
         out = tmp_path / f"run{run}"
         env = dict(os.environ, PYTHONHASHSEED=hash_seed)
-        subprocess.run([sys.executable, "-m", "host.cli", "run", "--robots", "3", "--seed", "9",
+        subprocess.run([sys.executable, "-m", "host.cli", "run", "--mission", "listen", "--robots", "3", "--seed", "9",
                         "--quiet", "--out", str(out)], check=True, env=env, capture_output=True)
         metrics = json.loads((out / "metrics.json").read_text())
         for key in ("wall_time_s", "wall_total_s", "realtime_factor"):

@@ -64,7 +64,7 @@ def test_config_show_checks_like_run(tmp_path, capsys):
     small = tmp_path / "small.json"
     small.write_text('{"plate": {"size_m": [0.4, 0.4], "thickness_m": 0.003, "elements": [40, 40]}}')
     far = tmp_path / "far.toml"
-    far.write_text("[mission]\nrobots = 1\npositions_m = [[0.7, 0.2]]\n")
+    far.write_text("[mission]\nrobots = 1\npositions_m = [[0.7, 0.2]]\n[firmware]\nmission = \"listen\"\n")
     assert main(["config", "show", "--config", str(far)]) == 0  # fine on the paper's plate
     capsys.readouterr()
     assert main(["config", "show", "--config", str(far), "--scenario", str(small)]) == 2
@@ -73,7 +73,7 @@ def test_config_show_checks_like_run(tmp_path, capsys):
 
 def test_a_clamp_warning_is_one_line_on_the_command_line(tmp_path, capsys):
     path = tmp_path / "clamp.toml"
-    path.write_text("[mission]\nrobots = 1\npositions_m = [[0.005, 0.5]]\n")
+    path.write_text("[mission]\nrobots = 1\npositions_m = [[0.005, 0.5]]\n[firmware]\nmission = \"listen\"\n")
     assert main(["config", "show", "--config", str(path)]) == 0
     err = capsys.readouterr().err
     assert err == ("swarm-emu: warning: robot 0 at (0.005, 0.500) m stands on the clamped edge x0: "

@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import pytest
 
-from host.config import Config, MissionConfig, updated
+from host.config import Config, FirmwareConfig, MissionConfig, updated
 from host.mission import run_mission
 
 
 def listen(robots: int, seed: int, medium: dict | None = None, **firmware) -> Config:
     """``medium``: the [radio] section (the loss model); ``firmware``: firmware sections."""
-    config = Config(mission=MissionConfig(robots=robots, seed=seed, duration_s=40.0))
+    config = Config(mission=MissionConfig(robots=robots, seed=seed, duration_s=40.0),
+                    firmware=FirmwareConfig(mission="listen"))
     firmware = {**firmware, "listen": {"rounds": 1, **firmware.get("listen", {})}}
     return updated(config, radio=medium or {}, firmware=firmware)
 

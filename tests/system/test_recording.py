@@ -22,7 +22,7 @@ def _columns(path) -> dict[str, list]:
 @pytest.fixture(scope="module")
 def short_run():
     config = Config(mission=MissionConfig(robots=2, seed=2),
-                    firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 3000}))
+                    firmware=updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 3000}))
     return run_mission(config, show_progress=False)
 
 
@@ -63,7 +63,7 @@ def test_the_mode_images_show_the_dominant_modes(short_run, tmp_path):
 
 def test_cli_writes_the_recording(tmp_path, capsys):
     path = tmp_path / "cli.rrd"
-    assert main(["run", "--robots", "1", "--quiet", "--rrd", str(path)]) == 0
+    assert main(["run", "--mission", "listen", "--robots", "1", "--quiet", "--rrd", str(path)]) == 0
     assert path.stat().st_size > 10_000
     assert "recording" in capsys.readouterr().out
 

@@ -31,7 +31,7 @@ def _rows(path, entity: str) -> dict[str, list]:
 
 def small(**radio) -> Config:
     config = Config(mission=MissionConfig(robots=3, seed=3, duration_s=20),
-                    firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 1500},
+                    firmware=updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 1500},
                                      listen={"rounds": 2, "period_ms": 2500, "timeout_ms": 3000}))
     return updated(config, radio=radio) if radio else config
 
@@ -109,7 +109,7 @@ def test_the_trace_is_bounded_and_keeps_the_latest_frames(tmp_path):
 def test_the_cli_recording_holds_the_radio_frames(tmp_path):
     path = tmp_path / "cli.rrd"
     toml = tmp_path / "m.toml"
-    toml.write_text("[mission]\nrobots = 2\nduration_s = 20\n[firmware.imu]\nrecord_duration_ms = 1500\n"
+    toml.write_text("[mission]\nrobots = 2\nduration_s = 20\n[firmware]\nmission = \"listen\"\n[firmware.imu]\nrecord_duration_ms = 1500\n"
                     "[firmware.listen]\nrounds = 1\n")
     assert main(["run", "--config", str(toml), "--quiet", "--rrd", str(path), "--loss", "0.1",
                  "--out", str(tmp_path)]) == 0

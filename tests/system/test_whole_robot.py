@@ -39,7 +39,7 @@ def _listen(cpu_time: bool, robots: int = 2, seed: int = 11, **fw):
     """The reference's listen: one record from the first instant the IMU is ready (100 ms),
     on exact clocks (the firmware before kept no swarm time)."""
     config = Config(mission=MissionConfig(robots=robots, seed=seed, cpu_time=cpu_time, clock_ppm=0),
-                    firmware=updated(FirmwareConfig(), listen={"rounds": 1, "first_record_ms": 100},
+                    firmware=updated(FirmwareConfig(mission="listen"), listen={"rounds": 1, "first_record_ms": 100},
                                      **fw))
     setup = build_mission(config, progress=False)
     for robot in setup.robots:
@@ -76,7 +76,7 @@ def test_with_cpu_time_a_record_starts_later_by_the_time_the_robot_was_busy():
 
 def test_a_tof_sensor_killed_mid_mission_leaves_the_robot_running_degraded():
     config = Config(mission=MissionConfig(robots=1, duration_s=3.0),
-                    firmware=updated(FirmwareConfig(), mission="heartbeat"))
+                    firmware=updated(FirmwareConfig(mission="listen"), mission="heartbeat"))
     setup = build_mission(config, progress=False)
     sensor = setup.devices[0].tof[1]
 
@@ -99,7 +99,7 @@ def test_a_tof_sensor_killed_mid_mission_leaves_the_robot_running_degraded():
 
 
 def test_a_listen_robot_whose_imu_dies_before_it_records_stops_in_its_fault_state():
-    config = Config(mission=MissionConfig(robots=1, duration_s=2.0))
+    config = Config(mission=MissionConfig(robots=1, duration_s=2.0), firmware=FirmwareConfig(mission="listen"))
     setup = build_mission(config, progress=False)
     setup.devices[0].imu.faults.dead = True
     setup.swarm.run(2_000_000)
@@ -115,7 +115,7 @@ def _listen_run(robots: int = 2, seed: int = 11, **mission):
     """A listen mission of one round, run to its end: (setup, per robot its metrics.json
     result and record trace)."""
     config = Config(mission=MissionConfig(robots=robots, seed=seed, duration_s=25, **mission),
-                    firmware=updated(FirmwareConfig(), listen={"rounds": 1}))
+                    firmware=updated(FirmwareConfig(mission="listen"), listen={"rounds": 1}))
     setup = build_mission(config, progress=False)
     setup.swarm.run(round(config.mission.duration_s * 1e6))
     results = [listen_result(i, setup.positions[i], robot.firmware, setup.devices[i].imu,
@@ -169,7 +169,7 @@ def test_a_heartbeat_robot_charges_no_kernel_cycles():
     """The heartbeat mission runs no kernel: its steps charge no modelled cycles (only the wire
     time of their bus transfers keeps the robot busy, host side)."""
     config = Config(mission=MissionConfig(robots=1, duration_s=2.0),
-                    firmware=updated(FirmwareConfig(), mission="heartbeat"))
+                    firmware=updated(FirmwareConfig(mission="listen"), mission="heartbeat"))
     setup = build_mission(config, progress=False)
     setup.swarm.run(2_000_000)
     robot = setup.robots[0]
@@ -239,7 +239,7 @@ def _burst_while_processing(irq_held: bool):
     the robot begins to process its record; the robot's report, link counters, interrupts
     and radio FIFO overflows just before the burst."""
     config = Config(mission=MissionConfig(robots=1, seed=5, duration_s=20.0, clock_ppm=0),
-                    firmware=updated(FirmwareConfig(), listen={"rounds": 1}))
+                    firmware=updated(FirmwareConfig(mission="listen"), listen={"rounds": 1}))
     setup = build_mission(config, progress=False)
     robot = setup.robots[0]
     robot.timing = Timing(cpu_time=True, irq_held_while_busy=irq_held)
@@ -312,7 +312,7 @@ def test_every_line_that_fired_before_a_step_is_served_by_it():
     step's), one that had no radio interrupt does not. Driven by hand, between two of the
     kernel's steps, on a heartbeat robot whose radio idles in RX."""
     config = Config(mission=MissionConfig(robots=1, duration_s=3.0, clock_ppm=0, cpu_time=False),
-                    firmware=updated(FirmwareConfig(), mission="heartbeat"))
+                    firmware=updated(FirmwareConfig(mission="listen"), mission="heartbeat"))
     setup = build_mission(config, progress=False)
     setup.swarm.run(1_000_000)
     firmware, chip = setup.robots[0].firmware, setup.devices[0].radio
