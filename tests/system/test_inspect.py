@@ -191,3 +191,35 @@ def test_every_metrics_key_of_an_inspect_run_is_documented_in_the_readme(frozen_
     for r in m["robot_results"]:
         for key in r:
             assert f"`{key}`" in readme, f"robot_results.{key}"
+
+
+def test_the_cli_runs_inspect_and_writes_the_map_and_the_report(tmp_path, capsys):
+    from host.cli import main
+
+    toml = tmp_path / "short.toml"
+    toml.write_text(f"[mission]\nrobots = 3\n[firmware.imu]\nrecord_duration_ms = {SHORT_RECORD_MS}\n"
+                    f"[firmware.inspect]\nexplore_ms = 40000\nslot_ms = {SHORT_RECORD_MS + 1000}\n")
+    out = tmp_path / "out"
+    assert main(["run", "--config", str(toml), "--excitation", "frozen", "--estimator", "fdd",
+                 "--scenario", "case01", "--quiet", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "detection       accuracy" in text and "host reference  accuracy" in text
+    for name in ("metrics.json", "damage_map.png", "report.md"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "damage_map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = (out / "report.md").read_text()
+    assert "**frozen**, estimator **fdd**" in report and "| 2 | rover | done" in report
+    import json
+
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["config"]["firmware"]["inspect"]["estimator"] == "fdd"
+    assert metrics["config"]["plate"]["time_model"] == "frozen"
+
+
+def test_the_cli_refuses_an_estimator_for_another_mission(capsys):
+    from host.cli import main
+
+    assert main(["run", "--mission", "listen", "--estimator", "fdd", "--quiet"]) == 2
+    assert "--estimator is the inspect mission's" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["run", "--estimator", "svd", "--quiet"])

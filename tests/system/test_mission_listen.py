@@ -154,7 +154,7 @@ def test_frozen_records_read_the_segment_from_their_start():
 
 def test_a_position_off_the_plate_is_refused(capsys, tmp_path):
     path = tmp_path / "m.toml"
-    path.write_text("[mission]\npositions_m = [[0.5, 1.5]]\nrobots = 1\n")
+    path.write_text("[mission]\npositions_m = [[0.5, 1.5]]\nrobots = 1\n[firmware]\nmission = \"listen\"\n")
     assert main(["run", "--config", str(path), "--quiet"]) == 2
     assert "mission.positions_m[0]: [0.5, 1.5] is off the" in capsys.readouterr().err
 
