@@ -130,9 +130,22 @@ def run_budget(build_dir: Path | None = None, jobs: int = 2, costs: bool = True,
     build = build_target(build_dir, jobs, log)
     code, report = check_budget(build, log if as_json else out)
     rows = kernel_rows(build, log) if code == 0 and costs else None
+    from host.mission.inspect import per_sample_figures
+
+    sample = per_sample_figures()
     if as_json:
-        print(json.dumps(budget_json(report, rows), indent=2), file=out)
-    elif rows is not None:
+        data = budget_json(report, rows)
+        data["per_sample"] = sample
+        print(json.dumps(data, indent=2), file=out)
+        return code
+    print(f"\nPer sample (the inspect mission, two modes): {sample['ram_bytes']} B in RAM in each "
+          f"robot's store of the swarm's samples (x, y, phi_1, phi_2 as int16; {sample['store_capacity']} "
+          f"samples at most) and {sample['explore_store_bytes']} B of its position in the explore "
+          f"store; on air one {sample['message_bytes']} B message in {sample['packets']} packet "
+          f"({sample['air_bytes']} B with the fragment header and CRC); per slot the reference "
+          f"robot's band record, {sample['reference_record_bytes']} B in {sample['reference_packets']} "
+          f"packets, shared by every rover of the slot", file=out)
+    if rows is not None:
         print(f"\nOn-target cost of the pipeline kernels, run as resumable jobs in steps of "
               f"{WORK_STEP_KERNEL_CYCLES:,} modelled cycles (Cortex-M0+ at {CPU_HZ // 1_000_000} MHz, "
               "1 flash wait state: host/target_cost.py; the models: swarmfw/cost_model.h)", file=out)

@@ -156,3 +156,36 @@ def mode_samples(detection: DetectionResult, run: InspectRun) -> list[list[float
     pts = s.points_m
     values = normalize_columns(s.values, run.calibration.modes.values(pts))
     return np.column_stack([pts, values]).tolist()
+
+
+def per_sample_figures(modes: int = 2, rate_mhz: int = 333_333, record_ms: int = 15_000,
+                       centres_mhz: tuple[int, ...] = (17_000, 90_000),
+                       widths_mhz: tuple[int, ...] = (10_000, 10_000)) -> dict[str, int]:
+    """What a robot keeps and sends per sample (the firmware's own sizes): bytes in RAM (its
+    store of the swarm's samples, struct mode_samples; the explore store's position beside
+    it), the store's capacity, the sample's message and radio packets, and per slot the
+    reference robot's band record (message bytes and packets)."""
+    ram = 2 * (2 + modes)
+    msg = lib.MSG_SAMPLE_PREFIX_BYTES + 2 * modes
+    cfg = ffi.new("struct bands_config *")
+    cfg.count, cfg.sample_rate_mhz = modes, rate_mhz
+    for i in range(modes):
+        cfg.centre_mhz[i], cfg.width_mhz[i] = centres_mhz[i], widths_mhz[i]
+    samples = -(-record_ms * rate_mhz // 1_000_000)
+    nfft = 1 << max(0, (samples - 1).bit_length())
+    plan = ffi.new("struct bands_plan *")
+    if lib.bands_plan_init(plan, cfg, nfft) != lib.FW_OK:
+        raise ValueError("no band plan for these bands")
+    sizes = [ffi.new("uint32_t *") for _ in range(3)]
+    lib.bands_record_size(plan, *sizes)
+    packed = int(sizes[0][0])  # the packed band record, as it goes on air
+    band_msg = lib.MSG_BAND_RECORD_PREFIX_BYTES + packed
+
+    def packets(n: int) -> int:
+        return -(-(n + lib.FRAG_CRC_BYTES) // lib.FRAG_DATA_MAX_BYTES)
+
+    return {"ram_bytes": ram, "explore_store_bytes": 4,
+            "store_capacity": lib.MODE_SAMPLES_WORDS // (2 + modes),
+            "message_bytes": msg, "packets": packets(msg),
+            "air_bytes": msg + packets(msg) * (lib.FRAG_HEADER_BYTES) + lib.FRAG_CRC_BYTES,
+            "reference_record_bytes": band_msg, "reference_packets": packets(band_msg)}
