@@ -143,7 +143,9 @@ def run_inspect(spec: dict[str, Any]) -> dict[str, Any]:
     config = inspect_config(spec)
     result = run_mission(config, scenario, show_progress=False)
     damages = [list(d.cells) for d in scenario.damages]
-    robots = [(r["detection"], np.asarray(r["score_map"])) for r in result.robot_results]
+    # the rovers that made a map (robot 0 is the mission's stationary reference: no map)
+    robots = [(r["detection"], np.asarray(r["score_map"])) for r in result.robot_results
+              if r.get("detection") is not None and r.get("score_map") is not None]
     host = result.detection_host if getattr(result, "detection_host", None) else None
     return detection_outcome(robots, damages,
                              None if host is None else (host, np.asarray(result.score_map_host)))

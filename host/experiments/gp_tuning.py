@@ -60,6 +60,10 @@ class GpTuningPlan(InspectPlan):
 
 # ---- one run: the seam to the mission -----------------------------------------------------
 
+ESTIMATION_MARGIN_S = 600.0
+"""Simulated time an inspect run is given beyond its exploration, for the maps on board."""
+
+
 def inspect_config(spec: Mapping[str, Any]):
     """The mission configuration of an inspect run (Stage II and III): exploration as Stage
     I's keys, then estimation with the spec's excitation and estimator.
@@ -73,12 +77,17 @@ def inspect_config(spec: Mapping[str, Any]):
 
     from host.experiments.exploration import navigation_keys
 
+    # the robots explore for the spec's duration, then estimate (the run ends when all are done)
     firmware: dict[str, Any] = {"mission": "inspect", "navigation": navigation_keys(spec),
-                                "inspect": {"estimator": spec["estimator"]}}
+                                "inspect": {"estimator": spec["estimator"],
+                                            "explore_ms": round(float(spec["duration_s"]) * 1000)}}
     if "kernels" in spec:
         firmware["inspect"]["kernels"] = spec["kernels"]
+    if "theta_z" in spec:
+        firmware["inspect"]["theta_z"] = float(spec["theta_z"])
     return config_from_mapping({
-        "mission": {"robots": spec["robots"], "duration_s": float(spec["duration_s"]),
+        "mission": {"robots": spec["robots"],
+                    "duration_s": float(spec["duration_s"]) + ESTIMATION_MARGIN_S,
                     "seed": spec["seed"]},
         "plate": {"time_model": spec["excitation"]},
         "firmware": firmware})

@@ -52,6 +52,7 @@ class RunResult:
     detection_result: Any = field(default=None, repr=False)
     intact_modes: Any = field(default=None, repr=False)
     scenario_spec: Any = field(default=None, repr=False)  # the Scenario object (report.md)
+    station_messages: list[Any] = field(default_factory=list, repr=False)  # the base station's log
     traces: list[Any] = field(default_factory=list, repr=False)
     modes: Any = field(default=None, repr=False)
     samples: list[tuple[float, int, float, float]] = field(default_factory=list, repr=False)
@@ -82,7 +83,7 @@ class RunResult:
         data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                 if f.name not in ("traces", "modes", "samples", "trajectories", "frames", "station_xy",
                                   "score_map_host", "detection_result", "intact_modes",
-                                  "scenario_spec")}
+                                  "scenario_spec", "station_messages")}
         if not self.robot_results:
             data.pop("robot_results")
         if not self.exploration:

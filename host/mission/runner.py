@@ -110,6 +110,7 @@ def run_mission(config: Config, scenario: Any = None, show_progress: bool = True
         result.detection_result = detection
         result.intact_modes = inspect_run.calibration.modes
         result.scenario_spec = setup.scenario
+        result.station_messages = list(setup.station.messages)
     return result
 
 

@@ -466,6 +466,8 @@ def test_budget_build_log_goes_to_the_log_stream(tmp_path, monkeypatch):
 
 
 def test_budget_command_json_on_the_real_target(target_build):
+    from host.mission.inspect import per_sample_figures
+
     done = subprocess.run([sys.executable, "-m", "host.budget", "--json", "--no-cycles",
                            "--build-dir", str(target_build)],
                           cwd=REPO, env=_tool_env(), capture_output=True, text=True)
@@ -474,7 +476,7 @@ def test_budget_command_json_on_the_real_target(target_build):
     on_disk = json.loads((target_build / "budget.json").read_text())
     assert report == {"flash": {"used": on_disk["used"]["flash_bytes"], "budget": on_disk["budget"]["flash_bytes"]},
                       "ram": {"used": on_disk["used"]["ram_bytes"], "budget": on_disk["budget"]["ram_bytes"]},
-                      "kernels": []}
+                      "kernels": [], "per_sample": per_sample_figures()}
     assert "static RAM" in done.stderr  # tables and build log on stderr
 
 

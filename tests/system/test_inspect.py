@@ -223,3 +223,41 @@ def test_the_cli_refuses_an_estimator_for_another_mission(capsys):
     assert "--estimator is the inspect mission's" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["run", "--estimator", "svd", "--quiet"])
+
+
+def test_stage_iii_runs_the_inspect_mission_through_its_seam(frozen_fdd, monkeypatch):
+    """host/experiments' detection plan builds an inspect configuration this build takes, and
+    its run function reads every name it needs from the mission's result."""
+    import host.mission
+    from host.experiments.detection import DetectionPlan, run_inspect
+    from host.experiments.gp_tuning import check_inspect_mission, inspect_config
+
+    check_inspect_mission("detection")
+    spec = DetectionPlan(runs=1, cases=("case01",), duration_s=120.0).specs()[0]
+    config = inspect_config(spec)
+    check_config(config)
+    assert config.firmware.mission == "inspect" and config.firmware.inspect.estimator == "fdd"
+    assert config.firmware.inspect.explore_ms == 120_000 and config.plate.time_model == "frozen"
+    assert config.firmware.inspect.kernels == tuple(tuple(k) for k in spec["kernels"])
+    monkeypatch.setattr(host.mission, "run_mission", lambda *a, **k: frozen_fdd)
+    outcome = run_inspect(spec)
+    assert len(outcome["robots"]) == ROVERS  # the reference robot makes no map
+    assert outcome["host"]["detected"] == frozen_fdd.detection_host["detected"]
+    assert [e["precision"] for e in outcome["robots"]] == [
+        r["detection"]["precision"] for r in frozen_fdd.robot_results[1:]]
+
+
+def test_what_a_robot_keeps_and_sends_per_sample_is_what_the_run_shows(frozen_fdd):
+    from host.mission.inspect import per_sample_figures
+    from host.radio.base_station import pack_message
+
+    fig = per_sample_figures(record_ms=SHORT_RECORD_MS)
+    sample = pack_message(lib.MSG_TYPE_SAMPLE, sample_index=1, start_us=2, x_mm=3, y_mm=4, exp=-3,
+                          modes=2, mant=[1000, -2000])
+    assert fig["message_bytes"] == len(sample) and fig["packets"] == 1
+    assert fig["air_bytes"] <= lib.FRAG_PACKET_MAX_BYTES
+    assert fig["ram_bytes"] * fig["store_capacity"] <= lib.MODE_SAMPLES_WORDS * 2
+    # the reference's band records the base station heard in the run are that long
+    heard = [len(m.fields["bands"]) + lib.MSG_BAND_RECORD_PREFIX_BYTES
+             for m in frozen_fdd.station_messages if m.fields.get("type") == lib.MSG_TYPE_BAND_RECORD]
+    assert heard and set(heard) == {fig["reference_record_bytes"]}
