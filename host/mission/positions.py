@@ -6,13 +6,14 @@ fractions of the plate, away from the clamped edges x = 0 and x = Lx. On the pap
 plate they are (0.5, 0.02), (0.25, 0.3), (0.75, 0.3), (0.3, 0.75), (0.7, 0.7) m.
 
 Every point is checked: off the plate is an error, two configured robots closer than a body
-width (they overlap whatever their headings) are an error, random points are drawn a body width
-apart from all others, and a robot on a clamped edge (the plate does not move there: it records
-only noise) is warned about.
+width (they overlap whatever their headings) are an error, random points are drawn apart by
+their bodies' circumcircles and a clearance (so that any headings fit), and a robot on a
+clamped edge (the plate does not move there: it records only noise) is warned about.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
@@ -30,6 +31,8 @@ RANDOM_MARGIN_M = 0.05
 # Two robot bodies (host/robot_params.toml: 60 x 40 mm) overlap for any headings when their
 # centres are closer than the body's width.
 BODY_WIDTH_M = 0.040
+# Random points keep two bodies' circumcircles (radius 36 mm) and 10 mm apart: any headings fit.
+RANDOM_SPACING_M = 2 * math.hypot(0.030, 0.020) + 0.010
 
 
 class PositionWarning(UserWarning):
@@ -44,10 +47,11 @@ def default_positions(size_m: tuple[float, float]) -> list[tuple[float, float]]:
     return [(float(x), float(y)) for x, y in points]
 
 
-def robot_positions(config: Config, size_m: tuple[float, float],
-                    edges: Any = None) -> list[tuple[float, float]]:
+def robot_positions(config: Config, size_m: tuple[float, float], edges: Any = None,
+                    spacing_m: float = RANDOM_SPACING_M) -> list[tuple[float, float]]:
     """The start point of each robot: ``mission.positions_m`` (or the default points when it is
-    empty), then seeded random points; each checked (module docstring).
+    empty), then seeded random points ``spacing_m`` from every other; each checked (module
+    docstring).
 
     ``edges`` is the scenario's edge conditions (``.x0``, ``.x1``, ``.y0``, ``.y1``: "clamped",
     ...) for the clamped-edge warning; None skips it.
@@ -62,27 +66,35 @@ def robot_positions(config: Config, size_m: tuple[float, float],
     _check_overlaps(positions)
     rng = np.random.default_rng([mission.seed, 0x505])
     margin = np.minimum(RANDOM_MARGIN_M, np.asarray(size_m) / 4)
-    while len(positions) < mission.robots:
-        positions.append(_free_point(rng, margin, np.asarray(size_m) - margin, positions))
+    positions += random_points(rng, mission.robots - len(positions), margin,
+                               np.asarray(size_m) - margin, positions, spacing_m)
     if edges is not None:
         _warn_on_clamps(positions, size_m, edges)
     return positions
 
 
 # Draws per random robot before the plate counts as too crowded.
-_PLACEMENT_ATTEMPTS = 1000
+_PLACEMENT_ATTEMPTS = 10_000
 
 
-def _free_point(rng: np.random.Generator, low: np.ndarray, high: np.ndarray,
-                taken: list[tuple[float, float]]) -> tuple[float, float]:
-    """A seeded random point at least a body width from every robot placed before it."""
-    xy = np.asarray(taken, dtype=np.float64).reshape(-1, 2)
-    for _ in range(_PLACEMENT_ATTEMPTS):
-        x, y = rng.uniform(low, high)
-        if len(xy) == 0 or np.min(np.hypot(xy[:, 0] - x, xy[:, 1] - y)) >= BODY_WIDTH_M:
-            return float(x), float(y)
-    raise ConfigError(f"mission.robots: no room for robot {len(taken)} on the plate: "
-                      f"{_PLACEMENT_ATTEMPTS} random points all overlap another robot")
+def random_points(rng: np.random.Generator, count: int, low: Any, high: Any,
+                  taken: list[tuple[float, float]], spacing_m: float) -> list[tuple[float, float]]:
+    """``count`` seeded random points in the box [low, high], each at least ``spacing_m`` from
+    every point of ``taken`` and from the ones drawn before it."""
+    xy = [np.asarray(p, dtype=np.float64) for p in taken]
+    points: list[tuple[float, float]] = []
+    for _ in range(count):
+        for _ in range(_PLACEMENT_ATTEMPTS):
+            p = rng.uniform(low, high)
+            if not xy or np.min(np.hypot(*(np.asarray(xy) - p).T)) >= spacing_m:
+                break
+        else:
+            raise ConfigError(f"mission.robots: no room for robot {len(xy)} on the plate: "
+                              f"{_PLACEMENT_ATTEMPTS} random points all closer than "
+                              f"{spacing_m * 1e3:.0f} mm to another robot")
+        xy.append(p)
+        points.append((float(p[0]), float(p[1])))
+    return points
 
 
 def _check_overlaps(positions: list[tuple[float, float]]) -> None:

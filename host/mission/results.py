@@ -51,13 +51,19 @@ class RunResult:
         return any(r["state"] != "fault" for r in self.robot_reports)
 
     def why_no_result(self) -> str:
-        """What each robot was doing when the run ended (for a run without any result)."""
-        parts = []
+        """What the robots were doing when the run ended (for a run without any result), robots
+        in the same state named together."""
+        groups: dict[str, list[int]] = {}
         for r in self.robot_reports:
-            if r["state"] == "fault":
-                parts.append(f"robot {r['robot_id']} stopped on {r['fault']} in phase {r['phase']}")
+            doing = (f"stopped on {r['fault']} in phase {r['phase']}" if r["state"] == "fault"
+                     else f"still in phase {r['phase']}")
+            groups.setdefault(doing, []).append(r["robot_id"])
+        parts = []
+        for doing, ids in groups.items():
+            if len(ids) == 1:
+                parts.append(f"robot {ids[0]} {'was ' if doing.startswith('still') else ''}{doing}")
             else:
-                parts.append(f"robot {r['robot_id']} was still in phase {r['phase']}")
+                parts.append(f"robots {_id_ranges(ids)} {'were ' if doing.startswith('still') else ''}{doing}")
         return "; ".join(parts) + f" after {self.sim_time_s:g} s of simulated time"
 
     def metrics(self) -> dict[str, Any]:
@@ -81,3 +87,14 @@ def write_metrics(result: RunResult, out_dir: Path) -> Path:
     with whole_file(path) as handle:
         handle.write(text)
     return path
+
+
+def _id_ranges(ids: list[int]) -> str:
+    """Robot ids as ranges: [0, 1, 2, 5] -> "0-2, 5"."""
+    runs: list[list[int]] = []
+    for i in sorted(ids):
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in runs)

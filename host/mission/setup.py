@@ -26,7 +26,7 @@ import numpy as np
 from host.binding import FirmwareConfigError, FirmwareRobot
 from host.binding.robot import MISSIONS, config_value
 from host.config import Config, ConfigError
-from host.mission.positions import robot_positions
+from host.mission.positions import random_points, robot_positions
 from host.radio.loss import BernoulliLoss, GilbertElliottLoss, LogDistanceLoss, NoLoss, PathLoss
 from host.radio.medium import SwarmMedium
 from host.sim.devices import Mpu6050Config
@@ -39,8 +39,6 @@ from host.sim.swarm import SimRobot, Swarm, Timing
 
 # Explore: random start points keep this clearance between two robots' circumcircles, m.
 _PLACEMENT_CLEARANCE_M = 0.01
-# Seeded random start points are drawn until one keeps its spacing from those drawn before.
-_PLACEMENT_ATTEMPTS = 10_000
 # A robot at a random point whose body would overlap another's tries this many other headings.
 _HEADING_ATTEMPTS = 16
 # Explore: the world is looked at this often for recordings (poses, which ToF sensors range).
@@ -84,17 +82,7 @@ def _explore_positions(config: Config, size_m: tuple[float, float], params: Any)
         raise ConfigError(f"firmware.navigation.edge_margin_mm: the {size_m[0]} m x {size_m[1]} m "
                           f"plate has no room for robots {margin} m from its edges")
     rng = np.random.default_rng([mission.seed, 0x505])
-    positions: list[tuple[float, float]] = []
-    while len(positions) < mission.robots:
-        for _ in range(_PLACEMENT_ATTEMPTS):
-            x, y = rng.uniform(low, high)
-            if all(math.hypot(x - px, y - py) >= spacing for px, py in positions):
-                break
-        else:
-            raise ConfigError(f"mission.robots: {mission.robots} robots do not fit "
-                              f"{spacing:.3f} m apart on the {size_m[0]} m x {size_m[1]} m plate")
-        positions.append((float(x), float(y)))
-    return positions
+    return random_points(rng, mission.robots, low, high, [], spacing)
 
 
 def start_poses(config: Config, size_m: tuple[float, float], params: Any,
@@ -111,7 +99,8 @@ def start_poses(config: Config, size_m: tuple[float, float], params: Any,
         rng = np.random.default_rng([config.mission.seed, 0x4EAD])
         headings = rng.uniform(-math.pi, math.pi, len(positions))
         return [(x, y, float(h)) for (x, y), h in zip(positions, headings)]
-    return [(x, y, 0.0) for x, y in robot_positions(config, size_m, edges)]
+    spacing = 2.0 * params.body.circumradius_m + _PLACEMENT_CLEARANCE_M
+    return [(x, y, 0.0) for x, y in robot_positions(config, size_m, edges, spacing)]
 
 
 def place_robots(world: Any, poses: list[tuple[float, float, float]], config: Config) -> None:

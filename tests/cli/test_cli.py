@@ -35,8 +35,17 @@ def test_version(capsys):
 def test_a_run_that_ends_before_any_result_exits_1_and_says_why(tmp_path, capsys):
     assert main(["run", "--robots", "2", "--duration", "1", "--quiet"]) == 1
     err = capsys.readouterr().err
-    assert ("no robot produced a result: robot 0 was still in phase sync; robot 1 was still "
-            "in phase sync after 1 s of simulated time") in err
+    assert "no robot produced a result: robots 0-1 were still in phase sync after 1 s of simulated time" in err
+
+
+def test_why_no_result_names_robots_in_the_same_state_together():
+    from host.mission.results import RunResult
+    reports = [{"robot_id": i, "state": "running", "phase": "record"} for i in (0, 1, 2, 5)]
+    reports.insert(3, {"robot_id": 3, "state": "fault", "fault": "FW_ERR_NACK", "phase": "boot"})
+    result = RunResult(robots=5, seed=0, sim_time_s=2.5, wall_time_s=1.0, realtime_factor=2.5,
+                       firmware_steps=0, events=0, robot_reports=reports)
+    assert result.why_no_result() == ("robots 0-2, 5 were still in phase record; robot 3 stopped on "
+                                      "FW_ERR_NACK in phase boot after 2.5 s of simulated time")
 
 
 def test_run_writes_metrics(tmp_path, capsys):

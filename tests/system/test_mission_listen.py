@@ -116,7 +116,7 @@ def test_robots_beyond_the_position_list_stand_on_the_plate():
 def test_random_positions_keep_their_margin_in_metres_on_any_plate():
     from host.mission import robot_positions
 
-    config = Config(mission=MissionConfig(robots=40))
+    config = Config(mission=MissionConfig(robots=12))
     for size in ((3.0, 0.4), (0.5, 0.5)):
         xy = np.array(robot_positions(config, size))[5:]
         assert np.all(xy >= 0.05) and np.all(xy <= np.array(size) - 0.05)

@@ -10,6 +10,7 @@ import pytest
 
 from host.cli import main
 from host.config import Config, ConfigError, MissionConfig
+from host.mission.setup import build_mission
 from host.mission.positions import BODY_WIDTH_M, PositionWarning, robot_positions
 from host.sim.plate import Scenario
 
@@ -35,12 +36,27 @@ def test_a_point_off_the_plate_or_two_robots_on_each_other_are_refused():
                         (1.0, 1.0))
 
 
-def test_random_robots_keep_a_body_width_from_every_other():
-    xy = np.array(robot_positions(_config(robots=60), (0.6, 0.6)))
+def test_random_robots_keep_their_circumcircles_apart_so_any_headings_fit():
+    xy = np.array(robot_positions(_config(robots=60), (1.0, 1.0)))
     d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-    assert d[np.triu_indices(len(xy), 1)].min() >= BODY_WIDTH_M
+    # a 60 mm x 40 mm body turns within a circle of radius hypot(30, 20) mm = 36.1 mm
+    assert d[np.triu_indices(len(xy), 1)].min() >= 2 * 0.03606 + 0.010
     with pytest.raises(ConfigError, match="no room for robot"):
-        robot_positions(_config(robots=100), (0.2, 0.2))
+        robot_positions(_config(robots=100), (0.3, 0.3))
+
+
+@pytest.mark.parametrize("robots,seed", [(40, 0), (40, 2), (60, 1)])
+def test_large_swarms_on_random_points_all_find_room_in_the_world(robots, seed):
+    # A regression: random points a body width apart put two 60 mm bodies on each other.
+    setup = build_mission(_config(robots=robots, seed=seed), progress=False)
+    assert len(setup.robots) == robots
+
+
+def test_a_swarm_the_plate_cannot_hold_at_random_is_refused_by_name():
+    # 100 circles of 82 mm cover 0.53 m2 of the 0.81 m2 open to random points: beyond what
+    # random sequential placement reaches (about 55 %).
+    with pytest.raises(ConfigError, match=r"^mission.robots: no room for robot \d+ on the plate"):
+        build_mission(_config(robots=100), progress=False)
 
 
 def test_a_robot_on_a_clamped_edge_is_warned_about():
