@@ -11,7 +11,7 @@ import pytest
 from host.cli import main
 from host.config import Config, ConfigError, MissionConfig
 from host.mission.setup import build_mission
-from host.mission.positions import BODY_WIDTH_M, PositionWarning, robot_positions
+from host.mission.positions import PositionWarning, robot_positions
 from host.sim.plate import Scenario
 
 
