@@ -2,7 +2,7 @@
  * GP target selection (see gp_select_target_f32 in swarmfw/gp.h).
  *
  * Everything after the input conversion is integer: positions are Q24 length scales relative
- * to x_k, candidates come from a fixed-point cos/sin (Q30, error < 2^-30), distances are
+ * to x_k, candidates come from trig_sincos_q30 (swarmfw/trig.h), distances are
  * compared squared in Q48, variances in Q60. The eligibility test (theta_x) runs first, so a
  * candidate too close to a sample costs no solve.
  */
@@ -13,54 +13,11 @@
 #include "gp_internal.h"
 #include "swarmfw/cost_model.h"
 #include "swarmfw/status.h"
-
-/* sin x = x sum s_k x^2k, cos x = sum c_k x^2k for |x| <= pi/4; Q30 Taylor coefficients. */
-static const int32_t sin_poly_q30[6] = {1073741824, -178956971, 8947849, -213044, 2959, -27};
-static const int32_t cos_poly_q30[7] = {1073741824, -536870912, 44739243, -1491308, 26631, -296, 2};
-
-/* pi / 2 in Q30: angle in radians of 2^-32 turn is x * 2 pi / 2^32 = x * (pi / 2) / 2^30. */
-#define HALF_PI_Q30 1686629713u
+#include "swarmfw/trig.h"
 
 static int32_t mul_q30(int32_t a, int32_t b)
 {
 	return (int32_t)((gp_mul_s64(a, b) + (1 << 29)) >> 30);
-}
-
-/* cos and sin of `phase` / 2^32 turn, Q30. */
-static void sincos_turn_q30(uint32_t phase, int32_t *cos_q30, int32_t *sin_q30)
-{
-	const uint32_t oct = phase >> 29;
-	uint32_t rem = phase & ((1u << 29) - 1u);
-	if (oct & 1u) {
-		rem = (1u << 29) - rem; /* reflect: angle pi/4 - x */
-	}
-	/* x in [0, pi/4], Q30 */
-	const int32_t x = (int32_t)((gp_mul_u64(rem, HALF_PI_Q30) + (1u << 29)) >> 30);
-	const int32_t x2 = mul_q30(x, x);
-	int32_t s = sin_poly_q30[5];
-	for (int k = 4; k >= 0; k--) {
-		s = sin_poly_q30[k] + mul_q30(x2, s);
-	}
-	s = mul_q30(x, s);
-	int32_t c = cos_poly_q30[6];
-	for (int k = 5; k >= 0; k--) {
-		c = cos_poly_q30[k] + mul_q30(x2, c);
-	}
-	/* octant o covers [o pi/4, (o+1) pi/4); (C, S) = (cos, sin) of the reduced angle */
-	int32_t co;
-	int32_t si;
-	switch (oct) {
-	case 0: co = c; si = s; break;
-	case 1: co = s; si = c; break;
-	case 2: co = -s; si = c; break;
-	case 3: co = -c; si = s; break;
-	case 4: co = -c; si = -s; break;
-	case 5: co = -s; si = -c; break;
-	case 6: co = s; si = -c; break;
-	default: co = c; si = -s; break;
-	}
-	*cos_q30 = co;
-	*sin_q30 = si;
 }
 
 /*
@@ -256,7 +213,7 @@ static int32_t select_setup(struct gp_select_job *job)
 	}
 	for (uint32_t n = 1; n <= steps; n++) {
 		const uint32_t phase = (uint32_t)((((uint64_t)n << 32) + steps / 2) / steps);
-		sincos_turn_q30(phase, &job->spokes[2 * (n - 1)], &job->spokes[2 * (n - 1) + 1]);
+		trig_sincos_q30(phase, &job->spokes[2 * (n - 1)], &job->spokes[2 * (n - 1) + 1]);
 	}
 	arena_mark(a, &job->model_mark);
 	attempt_begin(job, 1);
