@@ -177,9 +177,13 @@ class AnalysisSettings:
             raise ValueError(f"--map-robots: must be 1..100, got {self.map_robots}")
 
     def times(self, duration_s: float) -> np.ndarray:
-        """``0, step, 2 step, ...`` up to ``duration_s`` (included when it falls on a step)."""
+        """``0, step, 2 step, ...`` up to ``duration_s``, which ends the list whether or not it
+        falls on a step (a run shorter than a step still shows its end)."""
         count = int(math.floor(duration_s / self.time_step_s + 1e-9))
-        return np.arange(count + 1) * self.time_step_s
+        steps = np.arange(count + 1) * self.time_step_s
+        if duration_s - steps[-1] > 1e-9 * max(duration_s, 1.0):
+            steps = np.append(steps, duration_s)
+        return steps
 
 
 # ---- one run: the seam to the mission -----------------------------------------------------
@@ -424,8 +428,11 @@ def observed_history(result: Mapping[str, Any], spec: Mapping[str, Any],
         mine = np.flatnonzero(rows[:, 1] == robot)
         count = np.searchsorted(rows[mine, 0], times_s, side="right")
         latest[count > 0, robot] = mine[count[count > 0] - 1]
+    prior = spec["sigma_v"] ** 2
+    if not np.any(latest >= 0):  # no robot sampled (a short run, robots that faulted first)
+        return np.full(len(times_s), prior)
     decisions = observed_decisions(result, spec, only=latest[latest >= 0])
-    seen = np.where(latest >= 0, decisions[np.maximum(latest, 0), 2], spec["sigma_v"] ** 2)
+    seen = np.where(latest >= 0, decisions[np.maximum(latest, 0), 2], prior)
     return seen.mean(axis=1)
 
 

@@ -113,7 +113,8 @@ def exploration_maps(examples: Sequence[RunRecord], settings: AnalysisSettings,
     panels = max(1, len(examples))
     fig = Figure(figsize=(3.9 * panels + 1.0, 3.8), layout="constrained")
     axes = fig.subplots(1, panels, squeeze=False)[0]
-    t_map = settings.map_time_s
+    # A map time beyond the runs shows their end, titled with the time it really is.
+    t_map = min([settings.map_time_s] + [float(r.spec["duration_s"]) for r in examples])
     image = None
     for ax, record in zip(axes, examples):
         spec, result = record.spec, record.result or {}

@@ -17,7 +17,7 @@ class RunResult:
     seed: int
     sim_time_s: float
     wall_time_s: float  # the simulation itself: robots, devices, plate field
-    realtime_factor: float
+    realtime_factor: float | None  # None when the run took no measurable wall time
     firmware_steps: int
     events: int
     robot_reports: list[dict[str, Any]]

@@ -65,7 +65,7 @@ def run_mission(config: Config, scenario: Any = None, show_progress: bool = True
     sim_s = setup.scheduler.now_us / 1e6
     result = RunResult(
         robots=mission.robots, seed=mission.seed, sim_time_s=sim_s, wall_time_s=wall_s,
-        realtime_factor=sim_s / wall_s if wall_s > 0 else float("inf"),
+        realtime_factor=sim_s / wall_s if wall_s > 0 else None,
         wall_total_s=wall_total_s, version=__version__, config=config_to_dict(config),
         scenario=setup.scenario.to_dict(),
         firmware_steps=sum(r["steps"] for r in reports), events=events, robot_reports=reports,

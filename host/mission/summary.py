@@ -9,6 +9,13 @@ def _worst(errors: list[int]) -> str:
     return str(max(abs(e) for e in errors)) if errors else "-"
 
 
+def _factor(x: float | None) -> str:
+    """A real-time factor as people read it: 66x, 1.5x, 0.21x."""
+    if x is None or x != x:
+        return "-"
+    return f"{x:,.0f}x" if x >= 10 else f"{x:.2g}x"
+
+
 def format_summary(result: RunResult) -> str:
     states: dict[str, int] = {}
     for report in result.robot_reports:
@@ -17,7 +24,7 @@ def format_summary(result: RunResult) -> str:
         f"robots          {result.robots} ({', '.join(f'{n} {s}' for s, n in sorted(states.items()))})",
         f"seed            {result.seed}",
         f"simulated time  {result.sim_time_s:.3f} s",
-        f"wall time       {result.wall_time_s:.3f} s running ({result.realtime_factor:,.0f}x real "
+        f"wall time       {result.wall_time_s:.3f} s running ({_factor(result.realtime_factor)} real "
         f"time), {result.wall_total_s:.3f} s with the plate and the setup",
         f"firmware steps  {result.firmware_steps}",
     ]

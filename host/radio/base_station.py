@@ -336,7 +336,8 @@ class BaseStation:
         self.cfg = config if config is not None else BaseStationConfig()
         self.pose = pose
         self.chip = chip
-        self.rng = np.random.default_rng(self.cfg.seed)
+        # Keyed: a plain seed would draw robot 0's entropy stream (host.sim.hardware).
+        self.rng = np.random.default_rng([self.cfg.seed, 0xBA5E])
         self.driver = Nrf24Driver(chip, self.cfg.node_id, self.cfg.broadcast_address,
                                   self.cfg.address_base, self.cfg.channel, self.cfg.data_rate_bps,
                                   self.cfg.retries, self.cfg.retry_delay_us)

@@ -35,9 +35,10 @@ _GYRO_STANDBY = PWR2_STBY_XG | PWR2_STBY_YG | PWR2_STBY_ZG
 
 def _radio_mode(mode_name: str) -> str:
     """The battery's radio mode (host.sim.world.battery.MODES) of an nRF24L01 mode."""
-    if mode_name in ("RX", "RX_SETTLING", "PRX_ACK"):
+    # ACK_WAIT: the PTX receives the ACK (PS+ 7.4.2); PRX_ACK: the PRX sends it (7.4.1).
+    if mode_name in ("RX", "RX_SETTLING", "ACK_WAIT"):
         return "rx"
-    if mode_name in ("TX", "TX_SETTLING", "ACK_WAIT"):
+    if mode_name in ("TX", "TX_SETTLING", "PRX_ACK"):
         return "tx"
     if mode_name == "POWER_DOWN":
         return "off"

@@ -177,7 +177,9 @@ def test_a_bad_plan_is_refused_naming_its_flag(change, message):
 def test_analysis_settings_times_and_refusals():
     assert list(AnalysisSettings(time_step_s=300).times(1800.0)) == [0, 300, 600, 900, 1200,
                                                                      1500, 1800]
-    assert list(AnalysisSettings(time_step_s=700).times(1800.0)) == [0, 700, 1400]
+    # the run's end closes the list off the step grid, even for a run shorter than a step
+    assert list(AnalysisSettings(time_step_s=700).times(1800.0)) == [0, 700, 1400, 1800]
+    assert list(AnalysisSettings(time_step_s=30).times(20.0)) == [0, 20]
     with pytest.raises(ValueError, match="--grid"):
         AnalysisSettings(grid_m=0.5)
     with pytest.raises(ValueError, match="--time-step"):
@@ -291,3 +293,9 @@ def test_small_r_t_lowers_the_variance_faster_early_and_large_r_t_more_later(tmp
     early = list(small.times_s).index(120.0)
     assert small.observed_variance[early] < large.observed_variance[early]       # locally
     assert large.mean_variance[-1] < small.mean_variance[-1]                     # globally
+
+
+def test_a_run_without_samples_observes_the_prior_at_every_time():
+    # A run too short for a first sample (or whose robots faulted first) is analysed, not a crash.
+    seen = observed_history({"samples": []}, {"robots": 2, "sigma_v": 0.5}, np.array([0.0, 30.0]))
+    assert seen.tolist() == [0.25, 0.25]
