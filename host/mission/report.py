@@ -111,7 +111,9 @@ def report_markdown(metrics: dict[str, Any], detection, scenario) -> str:
     lines = ["# swarm-emu inspect run", ""]
     lines += ["## Configuration", "",
               f"- robots {metrics['robots']}, seed {metrics['seed']}, simulated {metrics['sim_time_s']:.1f} s "
-              f"in {metrics['wall_time_s']:.1f} s of wall time ({metrics['realtime_factor']:.0f}x real time)",
+              f"in {metrics['wall_time_s']:.1f} s of wall time ("
+              f"{'-' if metrics.get('realtime_factor') is None else format(metrics['realtime_factor'], '.0f')}x "
+              "real time)",
               f"- excitation (time model) **{plate.get('time_model', '?')}**, estimator "
               f"**{est.get('estimator', '?')}**, sensor noise "
               f"{cfg.get('sensors', {}).get('accel_noise_density_ug_rthz', '?')} µg/√Hz",
