@@ -54,6 +54,7 @@ def main() -> None:
     parser.add_argument("--configs", default=",".join(CONFIGS))
     parser.add_argument("--explore-s", type=float, default=600.0)
     parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--robots", type=int, default=5)
     args = parser.parse_args()
     print("| case | configuration | seed | samples | mode MAC | on board: prec. % / rec. % / detected "
@@ -62,7 +63,7 @@ def main() -> None:
     for name in args.configs.split(","):
         cases = args.cases.split(",") if name == "frozen-fdd" else args.cases.split(",")[:1]
         for case in cases:
-            for seed in range(args.seeds):
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
                 r = run_one(case, name, args.explore_s, seed, args.robots)
                 mac = " / ".join(f"{m:.4f}" for m in r["mac"] or [])
                 agree = "-" if r["agreement"] is None else f"{100 * r['agreement']:.2f} %"
