@@ -139,11 +139,19 @@ def test_a_malformed_list_is_refused(tmp_path, text, message):
 
 def test_the_project_list_loads_and_covers_every_part():
     """tools/mutations.toml is well formed and covers the C kernels, the protocol, the drivers,
-    the core and the Python device models, with at least 30 entries. (Whether each entry still
-    applies to the code is the harness's to say, when it runs: --list.)"""
+    the core and the Python device models, with at least 30 entries."""
     mutations = mutate.load_mutations(REPO / "tools" / "mutations.toml")
     assert len(mutations) >= 30
     parts = {m.file.split("/")[0] + "/" + m.file.split("/")[2] if m.file.startswith("firmware/")
              else m.file.split("/")[1] for m in mutations}
     assert {"firmware/dsp", "firmware/gp", "firmware/protocol", "firmware/drivers",
             "firmware/core", "sim", "radio", "mission"} <= parts
+
+
+def test_every_entry_of_the_project_list_applies_to_the_code():
+    """An entry whose snippet the code no longer holds stops a full harness run before its first
+    mutation (issue 13: one did, unnoticed, after host/mission/summary.py changed). Changing
+    code a mutation targets means updating its entry in the same commit."""
+    mutations = mutate.load_mutations(REPO / "tools" / "mutations.toml")
+    stale = {m.id: why for m in mutations if (why := mutate.applicability(m, REPO)) is not None}
+    assert stale == {}
