@@ -16,8 +16,9 @@ selected mutation the harness
 1. writes the mutated file;
 2. rebuilds the firmware library when the file is C (``.c`` / ``.h``): ``cmake --build`` of
    the editable install's build directory and ``cmake --install`` into the virtualenv (about a
-   second), or ``pip install -e . --no-deps`` with ``--pip`` or when that build directory is
-   missing (about 20 s);
+   second; the directory is configured again first when the cmake pip configured it with is
+   gone), or ``pip install -e . --no-deps`` with ``--pip`` or when that build directory or a
+   cmake on PATH is missing (about 20 s);
 3. runs the listed tests (``pytest -x``) with a timeout: a failing test, a crash or a timeout
    kills the mutation; all tests passing means it survived;
 4. writes the original file back (always: also on an error, Ctrl-C or SIGTERM) and checks with
@@ -42,6 +43,7 @@ import fnmatch
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -227,6 +229,7 @@ class Builder:
         self.force_pip = force_pip
         self.build_dir = self._find_build_dir()
         self.site_dir = self._find_site_dir()
+        self.build_dir_checked = False  # refresh_build_dir has run on build_dir
 
     def _find_build_dir(self) -> Path | None:
         build = self.root / "build"
@@ -255,13 +258,20 @@ class Builder:
 
     @property
     def method(self) -> str:
-        if self.force_pip or self.build_dir is None or self.site_dir is None:
+        if (self.force_pip or self.build_dir is None or self.site_dir is None
+                or shutil.which("cmake") is None):
             return "pip"
         return "cmake"
 
     def rebuild(self) -> tuple[bool, str]:
         """Build and install the library from the sources on disk; (ok, last lines of output)."""
         if self.method == "cmake":
+            assert self.build_dir is not None
+            if not self.build_dir_checked:
+                why = refresh_build_dir(self.root, self.build_dir)
+                if why is not None:
+                    return False, why
+                self.build_dir_checked = True
             jobs = os.environ.get("MUTATE_BUILD_JOBS", "2")
             steps = [["cmake", "--build", str(self.build_dir), "-j", jobs],
                      ["cmake", "--install", str(self.build_dir), "--prefix", str(self.site_dir)]]
@@ -274,6 +284,49 @@ class Builder:
                 errors = [line.strip() for line in out if "error:" in line]
                 return False, " | ".join((errors or out[-2:])[:2])[:240]
         return True, ""
+
+
+def cmake_cache(build_dir: Path) -> dict[str, str]:
+    """The entries of ``build_dir/CMakeCache.txt``, name -> value (types dropped)."""
+    entries: dict[str, str] = {}
+    text = (build_dir / "CMakeCache.txt").read_text(encoding="utf-8", errors="replace")
+    for line in text.splitlines():
+        m = re.match(r"^([A-Za-z_][A-Za-z0-9_.+-]*):[A-Z]+=(.*)$", line)
+        if m:
+            entries[m.group(1)] = m.group(2)
+    return entries
+
+
+def refresh_build_dir(source_dir: Path, build_dir: Path) -> str | None:
+    """Makes ``build_dir`` buildable by the cmake on PATH; None, or why it cannot.
+
+    pip builds the editable install in an isolated environment that it deletes afterwards, and
+    the generated build files call the cmake (and maybe the ninja) that configured them, so after
+    a plain ``make dev`` every ``cmake --build`` there fails with "cmake: not found". Configuring
+    again with the cmake on PATH keeps every setting of the cache and rewrites those paths; the
+    build then goes on incrementally. A build directory whose tools exist is left alone.
+    """
+    entries = cmake_cache(build_dir)
+    configured_by = entries.get("CMAKE_COMMAND", "")
+    make_program = entries.get("CMAKE_MAKE_PROGRAM", "")
+    tools_exist = (configured_by and Path(configured_by).is_file()
+                   and (not make_program or Path(make_program).is_file()))
+    if tools_exist:
+        return None
+    cmake = shutil.which("cmake")
+    if cmake is None:
+        return f"{build_dir.name} was configured by a cmake that is gone and none is on PATH (use --pip)"
+    cmd = [cmake, "-S", str(source_dir), "-B", str(build_dir)]
+    if make_program and not Path(make_program).is_file():
+        program = shutil.which(Path(make_program).name)
+        if program is None:
+            return f"{build_dir.name} needs {Path(make_program).name}, which is gone and not on PATH (use --pip)"
+        cmd.append(f"-DCMAKE_MAKE_PROGRAM={program}")
+    proc = subprocess.run(cmd, cwd=source_dir, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        out = (proc.stdout + proc.stderr).strip().splitlines()
+        return f"configuring {build_dir.name} again failed: {' | '.join(out[-2:])[:200]} (use --pip)"
+    return None
 
 
 _FAILED_RE = re.compile(r"^(FAILED|ERROR) (\S+)")
@@ -474,7 +527,8 @@ def main(argv: list[str] | None = None) -> int:
     results: list[Result] = []
     t_start = time.monotonic()
     interrupted = False
-    log(f"mutate: {len(chosen)} mutation(s), rebuilds with {builder.method}")
+    where = f" in {builder.build_dir.relative_to(root)}" if builder.method == "cmake" and builder.build_dir else ""
+    log(f"mutate: {len(chosen)} mutation(s), rebuilds with {builder.method}{where}")
     clean_hash = ""
     try:
         if any(m.is_c for m in chosen):
