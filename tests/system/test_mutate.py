@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -155,3 +156,29 @@ def test_every_entry_of_the_project_list_applies_to_the_code():
     mutations = mutate.load_mutations(REPO / "tools" / "mutations.toml")
     stale = {m.id: why for m in mutations if (why := mutate.applicability(m, REPO)) is not None}
     assert stale == {}
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("ninja") is None,
+                    reason="needs cmake and ninja on PATH")
+def test_a_build_directory_configured_by_a_cmake_that_is_gone_builds_again(tmp_path):
+    """What pip leaves after `make dev`: generated build files that call the cmake of its deleted
+    build environment. The harness configures the directory again and the build goes on."""
+    src, build = tmp_path / "src", tmp_path / "build"
+    src.mkdir()
+    (src / "a.c").write_text("int a(void) { return 1; }\n")
+    (src / "CMakeLists.txt").write_text(
+        "cmake_minimum_required(VERSION 3.20)\nproject(p LANGUAGES C)\n"
+        "file(GLOB SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.c)\n"
+        "add_library(a SHARED ${SOURCES})\n")
+    run = lambda *cmd: subprocess.run(cmd, capture_output=True, text=True, check=False)  # noqa: E731
+    assert run("cmake", "-G", "Ninja", "-S", str(src), "-B", str(build)).returncode == 0
+    real = mutate.cmake_cache(build)["CMAKE_COMMAND"]
+    gone = str(tmp_path / "pip-build-env-x" / "bin" / "cmake")
+    for path in [build / "CMakeCache.txt", *build.rglob("*.ninja")]:
+        path.write_text(path.read_text().replace(real, gone))
+    failed = run("cmake", "--build", str(build))
+    assert failed.returncode != 0 and "not found" in failed.stdout + failed.stderr
+    assert mutate.refresh_build_dir(src, build) is None
+    assert Path(mutate.cmake_cache(build)["CMAKE_COMMAND"]).is_file()
+    assert run("cmake", "--build", str(build)).returncode == 0
+    assert mutate.refresh_build_dir(src, build) is None  # its tools exist: left alone
