@@ -10,6 +10,7 @@ from pathlib import Path
 from host import __version__, cli_experiment, cli_plate
 from host.binding.robot import MISSIONS
 from host.config import ConfigError, config_to_toml, load_config, with_overrides
+from host.progress import print_warning
 
 
 def _error(message: str) -> int:
@@ -25,11 +26,6 @@ def _run_outputs_checked(args: argparse.Namespace) -> None:
         check_output_dir(args.out, "--out")
     if args.rrd is not None:
         check_output_file(args.rrd, "--rrd")
-
-
-def _warning_printer(message, category, filename, lineno, file=None, line=None):  # type: ignore[no-untyped-def]
-    """Warnings meant for the user (a robot on a clamp, a damaged cache) as one line each."""
-    print(f"swarm-emu: warning: {message}", file=sys.stderr)
 
 
 def _log_printer(robot: int, line) -> None:  # type: ignore[no-untyped-def]
@@ -56,10 +52,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         _run_outputs_checked(args)
         scenario = cli_plate.resolve_scenario(args.scenario) if args.scenario is not None else None
         with warnings.catch_warnings():
-            # The progress lines already report a damaged cache file, once.
-            warnings.simplefilter("ignore", CacheWarning)
+            # One line each, under --quiet too: --quiet silences the progress, not warnings.
+            warnings.simplefilter("always", CacheWarning)
             warnings.simplefilter("always", PositionWarning)
-            warnings.showwarning = _warning_printer
+            warnings.showwarning = print_warning
             result = run_mission(config, scenario, show_progress=not args.quiet,
                                  cache_dir=args.cache_dir,
                                  log_sink=_log_printer if args.log else None,
@@ -93,7 +89,7 @@ def _cmd_config_show(args: argparse.Namespace) -> int:
         scenario = cli_plate.resolve_scenario(args.scenario) if args.scenario is not None else None
         with warnings.catch_warnings():
             warnings.simplefilter("always", PositionWarning)
-            warnings.showwarning = _warning_printer
+            warnings.showwarning = print_warning
             check_config(config, scenario)
     except (ConfigError, ScenarioError, ValueError) as exc:
         return _error(str(exc))
@@ -148,7 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rrd", type=Path, metavar="FILE",
                      help="write a Rerun recording: plate, robots, raw signals, band spectra, "
                           "radio frames (sender, receivers, delivered or lost and why)")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--quiet", action="store_true",
+                     help="no progress display (warnings and errors are still printed)")
     run.set_defaults(func=_cmd_run)
 
     config = commands.add_parser("config", help="show the mission configuration")

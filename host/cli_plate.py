@@ -25,6 +25,7 @@ from importlib import resources
 from pathlib import Path
 
 from host.config import ConfigError, PlateConfig
+from host.progress import print_warning
 from host.sim.plate.excitation import ExcitationConfig
 from host.sim.plate.modes import CacheWarning, PlateModes, energy_shares, solve_modes
 from host.sim.plate.scenario import Scenario, ScenarioError, load_scenario
@@ -93,8 +94,8 @@ def _solve(args: argparse.Namespace) -> tuple[Scenario, PlateModes]:
         check_output_dir(args.out)
     start = time.perf_counter()
     with warnings.catch_warnings():
-        # The cache's warnings reach stderr through _progress, once.
-        warnings.simplefilter("ignore", CacheWarning)
+        warnings.simplefilter("always", CacheWarning)
+        warnings.showwarning = print_warning
         modes = solve_modes(scenario, args.modes, cache_dir=args.cache_dir, progress=_progress)
     _progress(f"plate modes: ready in {time.perf_counter() - start:.2f} s")
     return scenario, modes

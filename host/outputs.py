@@ -55,13 +55,7 @@ def check_output_dir(path: Path, what: str) -> None:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ValueError(f"{what} {path} is a file, not a directory")
-    parent = path
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ValueError(f"{what} {path} lies below the file {parent}")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"{what} {path}: {parent} is not writable")
+    _check_can_be_made(path, path, what)
 
 
 def check_output_file(path: Path, what: str) -> None:
@@ -70,4 +64,16 @@ def check_output_file(path: Path, what: str) -> None:
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{what} {path} is a directory")
-    check_output_dir(path.parent if str(path.parent) else Path("."), what)
+    _check_can_be_made(path, path.parent if str(path.parent) else Path("."), what)
+
+
+def _check_can_be_made(path: Path, start: Path, what: str) -> None:
+    """``path`` (``start`` and what lies below it) can be made: the nearest existing directory
+    above ``start`` is a writable directory, not a file."""
+    parent = start
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{what} {path} lies below the file {parent}")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{what} {path}: {parent} is not writable")

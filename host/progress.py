@@ -3,7 +3,8 @@
 On a terminal a display redraws one line (at most ten times a second); elsewhere (CI logs,
 pipes) it prints a line every tenth of the way, so long runs show they are alive without
 flooding the log. `ProgressLine` is that behaviour; `Progress` shows a mission's simulated
-time with it, and host.experiments.progress a sweep's runs.
+time with it, and host.experiments.progress a sweep's runs. Warnings meant for the user are
+not progress: `print_warning` prints each as one line, whether progress is shown or not.
 """
 
 from __future__ import annotations
@@ -11,6 +12,12 @@ from __future__ import annotations
 import sys
 import time
 from typing import Callable, TextIO
+
+
+def print_warning(message, category, filename, lineno, file=None, line=None) -> None:  # type: ignore[no-untyped-def]
+    """A ``warnings.showwarning`` for the commands: ``swarm-emu: warning: MESSAGE``, one line on
+    stderr (a robot on a clamped edge, a damaged plate cache, a cache that cannot be written)."""
+    print(f"swarm-emu: warning: {message}", file=sys.stderr, flush=True)
 
 
 def bar(fraction: float, width: int = 30) -> str:

@@ -62,7 +62,8 @@ def test_a_damaged_cache_file_is_reported_by_name_removed_and_solved_again(cache
     with pytest.warns(CacheWarning, match=f"damaged cache file {path}.*removed it, solving again"):
         again = solve_modes(SMALL, N_MODES, cache_dir=directory, progress=messages.append)
     assert_same(again, good)
-    assert any(str(path) in m and "damaged" in m for m in messages)
+    # Told once, as the warning: the progress lines go on with the solve.
+    assert not any("damaged" in m for m in messages)
     assert any("solving" in m for m in messages)
     # The new solve replaced the damaged file; the next run loads it without a word.
     assert cache_files(directory) == [path.name]

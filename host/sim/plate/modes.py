@@ -30,7 +30,8 @@ one plate solves it once. The cache only saves time: a cached result is bit-iden
 fresh one.
 
 - A cache file that cannot be read (truncated, garbage, missing arrays, wrong shapes) is
-  reported by name (a :class:`CacheWarning` and the ``progress`` line), removed, and the plate
+  reported by name (a :class:`CacheWarning`; the commands print it as one warning line, also
+  under ``--quiet``), removed, and the plate
   is solved again (and cached again).
 - A write that fails (no space, no permission, the directory is a file) warns
   (:class:`CacheWarning`) and leaves nothing behind: the file is written under a temporary name
@@ -241,21 +242,21 @@ def solve_modes(scenario: Scenario, n_modes: int = 12, *, cache_dir: str | Path 
     cache_path = Path(cache_dir if cache_dir is not None else default_cache_dir()) / \
         f"plate-modes-{key[:32]}.npz"
     if use_cache:
-        cached = _load(cache_path, scenario.plate, key, n_modes, progress)
+        cached = _load(cache_path, scenario.plate, key, n_modes)
         if cached is not None:
             if progress:
                 progress(f"plate modes: loaded from cache {cache_path}")
             return cached
     modes = _solve(scenario, n_modes, key, progress)
     if use_cache:
-        _store(cache_path, modes, progress)
+        _store(cache_path, modes)
     return modes
 
 
-def _report(message: str, progress: Callable[[str], None] | None) -> None:
+def _report(message: str) -> None:
+    """A cache problem, as a :class:`CacheWarning` only: progress lines are for progress, and a
+    caller that turns progress off (``run --quiet``) must still see it."""
     warnings.warn(message, CacheWarning, stacklevel=4)  # at the caller of solve_modes
-    if progress:
-        progress(message)
 
 
 def _solve(scenario: Scenario, n_modes: int, key: str,
@@ -325,8 +326,7 @@ def _solve(scenario: Scenario, n_modes: int, key: str,
                       total_mass_kg=total_mass_kg, key=key)
 
 
-def _load(path: Path, plate: PlateSpec, key: str, n_modes: int,
-          progress: Callable[[str], None] | None) -> PlateModes | None:
+def _load(path: Path, plate: PlateSpec, key: str, n_modes: int) -> PlateModes | None:
     """The cached solve at ``path``; None when there is none (or it is another plate's).
 
     A file that is there but cannot be used is reported, removed, and None returned.
@@ -360,12 +360,11 @@ def _load(path: Path, plate: PlateSpec, key: str, n_modes: int,
         outcome = "removed it"
     except OSError as exc:
         outcome = f"could not remove it ({exc.strerror or exc})"
-    _report(f"plate modes: damaged cache file {path} ({reason}); {outcome}, solving again",
-            progress)
+    _report(f"plate modes: damaged cache file {path} ({reason}); {outcome}, solving again")
     return None
 
 
-def _store(path: Path, modes: PlateModes, progress: Callable[[str], None] | None) -> None:
+def _store(path: Path, modes: PlateModes) -> None:
     """Writes ``modes`` to ``path`` whole or not at all; a failure warns."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -374,7 +373,7 @@ def _store(path: Path, modes: PlateModes, progress: Callable[[str], None] | None
             np.savez(handle, **modes.to_arrays())
     except OSError as exc:
         _report(f"plate modes: cannot write cache file {path} ({exc.strerror or exc}); "
-                "the result is not cached", progress)
+                "the result is not cached")
 
 
 def energy_shares(modes: PlateModes, excitation: ExcitationConfig) -> np.ndarray:
