@@ -458,8 +458,19 @@ def load_config(path: Path | None) -> Config:
 
 
 def config_to_dict(config: Config) -> dict[str, Any]:
-    """The configuration as plain data (for metrics.json)."""
-    return dataclasses.asdict(config)
+    """The configuration as plain data (for metrics.json): every key a configuration file sets,
+    so that ``config_from_mapping(config_to_dict(c)) == c``. Values the mission assigns per
+    robot (``firmware.robot_id``, ...) are not configuration and are left out."""
+
+    def plain(value: Any) -> Any:
+        return [plain(v) for v in value] if isinstance(value, (list, tuple)) else value
+
+    def section_dict(section: Any) -> dict[str, Any]:
+        data = {f.name: plain(getattr(section, f.name)) for f in _file_fields(section)}
+        data.update((name, section_dict(sub)) for name, sub in _subsections(section))
+        return data
+
+    return {name: section_dict(section) for name, section in _sections(config)}
 
 
 def with_overrides(config: Config, section: str, **values: Any) -> Config:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -82,3 +83,57 @@ def test_console_script_runs_as_a_module():
     out = subprocess.run([sys.executable, "-m", "host.cli", "--version"], capture_output=True,
                          text=True, check=True)
     assert out.stdout.strip() == f"swarm-emu {__version__}"
+
+
+def _a_directory(path):
+    path.mkdir()
+
+
+def _not_utf8(path):
+    path.write_bytes(b'{"plate": {}}\n# caf\xe9\n')  # Latin-1, on line 2
+
+
+@pytest.mark.parametrize("command", [["run", "--quiet"], ["config", "show"]])
+@pytest.mark.parametrize("flag, name", [("--config", "m.toml"), ("--scenario", "s.json")])
+@pytest.mark.parametrize("make, reason", [(_a_directory, "directory"), (_not_utf8, "not UTF-8")])
+def test_a_file_that_cannot_be_read_is_one_line_naming_it_and_exit_2(tmp_path, capsys, command, flag,
+                                                                     name, make, reason):
+    path = tmp_path / name
+    make(path)
+    assert main([*command, flag, str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    (line,) = err.splitlines()
+    assert line.startswith(f"swarm-emu: error: {path}: ") and reason in line
+    if reason == "not UTF-8":
+        assert "0xe9" in line and "line 2" in line
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="permissions do not bind root")
+@pytest.mark.parametrize("command", [["run", "--quiet"], ["config", "show"]])
+@pytest.mark.parametrize("flag, name", [("--config", "m.toml"), ("--scenario", "s.json")])
+def test_an_unreadable_file_is_one_line_naming_it_and_exit_2(tmp_path, capsys, command, flag, name):
+    path = tmp_path / name
+    path.write_text("")
+    path.chmod(0)
+    assert main([*command, flag, str(path)]) == 2
+    out, err = capsys.readouterr()
+    (line,) = err.splitlines()
+    assert out == "" and line.startswith(f"swarm-emu: error: {path}: ")
+    assert "permission denied" in line.lower()
+
+
+@pytest.mark.parametrize("bands, message", [
+    ("count = 3", "firmware.bands.centre_mhz: 2 values for count = 3"),
+    ("count = 1\ncentre_mhz = [17000]", "firmware.bands.width_mhz: 2 values for count = 1"),
+    ("centre_mhz = [17000, 90000, 120000]", "firmware.bands.centre_mhz: 3 values for count = 2"),
+    ("width_mhz = [10000]", "firmware.bands.width_mhz: 1 values for count = 2"),
+])
+def test_a_band_list_that_disagrees_with_the_count_blames_the_list(tmp_path, capsys, bands, message):
+    """The list whose length is wrong is named (the first one when both are), not the count."""
+    path = tmp_path / "bands.toml"
+    path.write_text(f"[firmware.bands]\n{bands}\n")
+    for command in (["config", "show"], ["run", "--quiet"]):
+        assert main([*command, "--config", str(path)]) == 2
+        out, err = capsys.readouterr()
+        assert out == "" and err.splitlines() == [f"swarm-emu: error: {message}"]

@@ -73,19 +73,79 @@ def test_a_run_on_a_shipped_damaged_case_says_what_it_ran(tmp_path, capsys):
                  str(tmp_path)]) == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert len(metrics["scenario"]["damages"]) == 3
+    shipped = json.loads((Path(__file__).resolve().parents[2] / "host" / "scenarios" / "case03.json").read_text())
+    assert metrics["scenario"] == shipped  # the case as its file holds it
     intact_f1 = 16.56  # DESIGN.md: the intact plate's first dominant mode
     f1 = metrics["plate"]["dominant_modes_hz"][0]
     assert f1 < intact_f1  # thinned elements lower the stiffness more than the mass
     assert f"{f1:.2f} Hz" in capsys.readouterr().out
 
 
-def test_every_top_level_metrics_key_is_documented_in_the_readme(tmp_path):
-    assert main(["run", "--robots", "1", "--quiet", "--out", str(tmp_path)]) == 0
-    metrics = json.loads((tmp_path / "metrics.json").read_text())
+LISTEN_TOML = """[mission]
+robots = 1
+duration_s = 20
+seed = 3
+clock_ppm = 20.0
+[firmware.imu]
+record_duration_ms = 1500
+[firmware.listen]
+rounds = 1
+"""
+
+
+@pytest.fixture(scope="module")
+def listen_run(tmp_path_factory):
+    """One short listen run of one robot, from a configuration file of non-default values, into
+    a directory that holds an earlier metrics.json and recording: (out dir, metrics)."""
+    config = tmp_path_factory.mktemp("listen-config") / "m.toml"
+    config.write_text(LISTEN_TOML)
+    out = tmp_path_factory.mktemp("listen-out")
+    (out / "metrics.json").write_text('{"an": "earlier run"}\n')
+    (out / "run.rrd").write_bytes(b"an earlier recording")
+    assert main(["run", "--config", str(config), "--quiet", "--out", str(out), "--rrd",
+                 str(out / "run.rrd")]) == 0
+    return out, json.loads((out / "metrics.json").read_text())
+
+
+def test_every_top_level_metrics_key_is_documented_in_the_readme(listen_run):
+    _, metrics = listen_run
     for key in metrics:
         assert f"`{key}`" in README, key
     for key in metrics["robot_results"][0]:
         assert f"`{key}`" in README, f"robot_results.{key}"
+    for key in metrics["robot_reports"][0]:
+        assert f"`{key}`" in README, f"robot_reports.{key}"
+    for key in metrics["radio"]:
+        assert f"`{key}`" in README, f"radio.{key}"
+
+
+def test_metrics_and_the_recording_replace_earlier_ones_whole(listen_run):
+    """The earlier files are replaced, no temporary file is left beside them, and each new one
+    is whole: the JSON parses, the recording reads to its end with the plate and the robot in."""
+    from rerun.chunk import RrdReader
+
+    out, metrics = listen_run
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "run.rrd"]
+    assert "an" not in metrics and metrics["robots"] == 1
+    entities = {str(chunk.entity_path) for chunk in RrdReader(out / "run.rrd").stream()}
+    assert {"/plate/robots", "/robots/0/acceleration"} <= entities
+
+
+def test_metrics_record_the_version_configuration_and_scenario_that_ran(listen_run):
+    """The configuration reloads into the Config the file gave (written out here, not read
+    through the loader); the scenario is the default plate's, as a scenario file holds it."""
+    from host import __version__
+    from host.config import Config, FirmwareConfig, MissionConfig, config_from_mapping, updated
+    from host.sim.plate import Scenario
+
+    _, metrics = listen_run
+    assert metrics["version"] == __version__
+    ran = Config(mission=MissionConfig(robots=1, duration_s=20.0, seed=3, clock_ppm=20.0),
+                 firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 1500},
+                                  listen={"rounds": 1}))
+    assert config_from_mapping(metrics["config"]) == ran
+    assert metrics["scenario"] == json.loads(json.dumps(Scenario.default().to_dict()))
+    assert Scenario.from_dict(metrics["scenario"]) == Scenario.default()
 
 
 def test_clipped_samples_are_counted_and_reported(capsys):
