@@ -1,4 +1,5 @@
-"""The one hand-moved clock of the test suite (the ``clock`` fixture and the device rigs)."""
+"""The one hand-moved clock of the test suite (the ``clock`` fixture, the device rigs, the
+sweep progress display's wall clock)."""
 
 from __future__ import annotations
 
@@ -15,3 +16,7 @@ class ManualClock:
     def advance_us(self, delta_us: int) -> int:
         self.now_us += delta_us
         return self.now_us
+
+    def seconds(self) -> float:
+        """The time in seconds, for what reads a clock in seconds (``time.monotonic``'s place)."""
+        return self.now_us / 1e6

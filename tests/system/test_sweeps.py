@@ -450,25 +450,17 @@ def test_outputs_are_written_whole_or_left_as_they_were(tmp_path):
 
 # ---- progress ----------------------------------------------------------------------------
 
-class FakeClock:
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
-
-
 class Terminal(io.StringIO):
     def isatty(self) -> bool:
         return True
 
 
-def test_progress_in_a_log_is_a_line_a_tenth_with_counts_and_times():
-    clock, stream = FakeClock(), io.StringIO()
-    display = SweepProgress(20, done=4, failed=1, label="detection", stream=stream, clock=clock)
+def test_progress_in_a_log_is_a_line_a_tenth_with_counts_and_times(clock):
+    stream = io.StringIO()
+    display = SweepProgress(20, done=4, failed=1, label="detection", stream=stream, clock=clock.seconds)
     display.update()
     for step in range(16):
-        clock.now += 1.5
+        clock.advance_us(1_500_000)
         display.update(1, failed=int(step == 3))
     display.finish()
     out = stream.getvalue().splitlines()
@@ -478,13 +470,13 @@ def test_progress_in_a_log_is_a_line_a_tenth_with_counts_and_times():
     assert len(out) == 9  # tenths 2 .. 10
 
 
-def test_progress_on_a_terminal_redraws_one_line_at_most_ten_times_a_second():
-    clock, stream = FakeClock(), Terminal()
-    display = SweepProgress(3, done=0, failed=0, label="sweep", stream=stream, clock=clock)
+def test_progress_on_a_terminal_redraws_one_line_at_most_ten_times_a_second(clock):
+    stream = Terminal()
+    display = SweepProgress(3, done=0, failed=0, label="sweep", stream=stream, clock=clock.seconds)
     display.update()
-    clock.now = 0.05
+    clock.now_us = 50_000
     display.update(1)           # too soon: not drawn
-    clock.now = 700.0
+    clock.now_us = 700_000_000
     display.update(1, 1)
     display.update(1)           # the end is always drawn
     display.finish()
