@@ -49,8 +49,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         config = with_overrides(config, "firmware.inspect", estimator=args.estimator)
         if args.loss is not None:
             config = with_overrides(config, "radio", loss_model="bernoulli", loss_probability=args.loss)
-        if args.rrd is not None and config.firmware.mission not in ("listen", "explore"):
-            return _error("--rrd needs the listen or the explore mission (--mission listen|explore)")
+        if args.rrd is not None and config.firmware.mission not in ("listen", "explore", "inspect"):
+            # inspect records its exploration, as explore does
+            return _error("--rrd needs the listen or the explore mission (--mission listen|explore), "
+                          "or inspect")
         if args.estimator is not None and config.firmware.mission != "inspect":
             return _error(f"--estimator is the inspect mission's (the mission is "
                           f"{config.firmware.mission})")

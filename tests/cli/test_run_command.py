@@ -143,7 +143,7 @@ def test_metrics_record_the_version_configuration_and_scenario_that_ran(listen_r
     _, metrics = listen_run
     assert metrics["version"] == __version__
     ran = Config(mission=MissionConfig(robots=1, duration_s=20.0, seed=3, clock_ppm=20.0),
-                 firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 1500},
+                 firmware=updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 1500},
                                   listen={"rounds": 1}))
     assert config_from_mapping(metrics["config"]) == ran
     assert metrics["scenario"] == json.loads(json.dumps(Scenario.default().to_dict()))

@@ -201,7 +201,9 @@ def test_the_cli_runs_inspect_and_writes_the_map_and_the_report(tmp_path, capsys
                     f"[firmware.inspect]\nexplore_ms = 40000\nslot_ms = {SHORT_RECORD_MS + 1000}\n")
     out = tmp_path / "out"
     assert main(["run", "--config", str(toml), "--excitation", "frozen", "--estimator", "fdd",
-                 "--scenario", "case01", "--quiet", "--out", str(out)]) == 0
+                 "--scenario", "case01", "--quiet", "--out", str(out), "--rrd",
+                 str(out / "run.rrd")]) == 0
+    assert (out / "run.rrd").stat().st_size > 0  # the exploration's recording, as explore's
     text = capsys.readouterr().out
     assert "detection       accuracy" in text and "host reference  accuracy" in text
     for name in ("metrics.json", "damage_map.png", "report.md"):
