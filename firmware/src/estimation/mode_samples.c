@@ -74,15 +74,17 @@ static void put_values(struct mode_samples *s, uint32_t i, int8_t exp, const int
 			/* the new value needs d more bits than the mode's scale leaves: grow it by
 			 * as many as the value needs (at most d), then the value fits */
 			uint32_t need = 0;
-			int32_t a = w < 0 ? -w : w;
-			while (need < (uint32_t)d && ((int64_t)a << (d - (int32_t)need)) > 32767) {
+			const int64_t a = w < 0 ? -(int64_t)w : (int64_t)w;
+			while (need < (uint32_t)d && a != 0 &&
+			       ((uint32_t)d - need > 15u || (a << ((uint32_t)d - need)) > 32767)) {
 				need++;
 			}
 			if (need > 0u) {
 				rescale(s, m, need);
 				d -= (int32_t)need;
 			}
-			w = (int32_t)((int64_t)w << d);
+			/* a multiply, not a shift: w may be negative (then d <= 15 here) */
+			w = a == 0 ? 0 : (int32_t)((int64_t)w * ((int64_t)1 << d));
 		} else if (d < 0) {
 			w = shift_round(w, (uint32_t)(-d));
 		}
