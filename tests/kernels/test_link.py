@@ -152,6 +152,75 @@ def test_a_unicast_that_is_never_acked_fails_after_the_retries():
     assert a.stats().messages_failed == 1
 
 
+def test_a_broadcast_the_radio_could_not_send_is_not_counted_as_sent():
+    # link.h: a failed send did not put the fragment on the air: the same fragment goes again
+    # after a backoff, up to unicast_retries times, then the message FAILED; never DONE.
+    a, b = Link(1, unicast_retries=2, repair=lib.LINK_REPAIR_NONE), Link(2)
+    _, mid = a.send(BROADCAST, big(100))
+    now, sent = 0, []
+    while a.state(mid) not in (lib.LINK_MSG_DONE, lib.LINK_MSG_FAILED):
+        rc, pkt, wake = a.next_packet(now)
+        if rc != OK:
+            now = wake
+            continue
+        sent.append(pkt.data)
+        a.tx_done(lib.FW_ERR_DEVICE, now)
+    assert a.state(mid) == lib.LINK_MSG_FAILED
+    assert len(sent) == 3 and len(set(sent)) == 1  # fragment 0, three times, nothing after
+    assert a.stats().messages_done == 0 and a.stats().unicast_failures == 3
+    for p in sent:
+        b.receive(p, now)
+    assert b.take_all() == []
+
+
+def test_a_failure_mid_message_resends_that_fragment_and_the_message_still_arrives():
+    a, b = Link(1, repair=lib.LINK_REPAIR_NONE), Link(2)
+    message = big(100)
+    _, mid = a.send(BROADCAST, message)
+    now, fails = 0, 0
+    while a.state(mid) != lib.LINK_MSG_DONE:
+        rc, pkt, wake = a.next_packet(now)
+        if rc != OK:
+            now = wake
+            continue
+        if pkt.data[3] == 2 and fails == 0:  # fragment 2's send fails once
+            fails += 1
+            a.tx_done(lib.FW_ERR_DEVICE, now)
+            continue
+        b.receive(pkt.data, now)
+        a.tx_done(OK, now)
+        now += 1
+    assert [m[2] for m in b.take_all()] == [message]
+
+
+def test_abort_all_fails_every_active_message_and_frees_the_outbox():
+    a = Link(1)
+    ids = [a.send(BROADCAST, big(300))[1], a.send(2, heartbeat()), a.send(BROADCAST, big(200))[1]]
+    ids[1] = ids[1][1]
+    rc, pkt, _ = a.next_packet(0)  # the heartbeat goes first and is in flight
+    assert rc == OK
+    aborted = ffi.new("uint32_t *")
+    assert lib.link_abort_all(a.l, aborted) == OK and aborted[0] == 3
+    assert [a.state(i) for i in ids] == [lib.LINK_MSG_FAILED] * 3
+    assert a.tx_done(OK, 1) == OK  # the packet in flight still ends, and changes nothing
+    assert a.state(ids[1]) == lib.LINK_MSG_FAILED
+    assert a.next_packet(2)[0] == NOT_FOUND
+    assert a.stats().messages_failed == 3
+    for _ in range(lib.LINK_OUTBOX_ENTRIES):  # every entry can be reused
+        assert a.send(2, heartbeat())[0] == OK
+    assert lib.link_abort(a.l, ids[0]) == NOT_FOUND
+    assert lib.link_abort_all(ffi.NULL, ffi.NULL) == lib.FW_ERR_INVALID_ARG
+
+
+def test_abort_ends_one_message_only():
+    a = Link(1)
+    _, m1 = a.send(BROADCAST, big(300))
+    _, m2 = a.send(2, heartbeat())
+    assert lib.link_abort(a.l, m1) == OK
+    assert a.state(m1) == lib.LINK_MSG_FAILED and a.state(m2) == lib.LINK_MSG_QUEUED
+    assert lib.link_abort(a.l, m1) == NOT_FOUND
+
+
 def test_small_messages_are_copied_large_ones_referenced():
     a, b = Link(1), Link(2)
     small = bytearray(heartbeat(5))

@@ -168,3 +168,22 @@ def test_share_slot_zero_shares_at_once_and_the_bound_is_checked():
 
     with pytest.raises(ConfigError, match="firmware.listen.share_slot_ms"):
         check_firmware_config(updated(small(), firmware={"listen": {"share_slot_ms": 60001}}))
+
+
+def test_a_radio_that_dies_while_its_record_is_queued_does_not_hang_the_robot():
+    # The radio dies (MISO stuck high: every register reads 0xFF) at 4.6 s, after round 0's
+    # record (3.0-4.5 s) is processed and before its slot: the outbox fails, the share phase
+    # goes on, and the robot ends its mission at the collect timeout (listen.h), degraded,
+    # holding its own two records; the others hold what robot 0 could share (nothing).
+    from host.radio.nrf24l01 import Nrf24Faults
+
+    config = small()
+    setup = build_mission(config, progress=False)
+    setup.swarm.run(until_us=4_600_000)
+    setup.devices[0].radio.faults = Nrf24Faults(miso_stuck=0xFF)
+    setup.swarm.run(until_us=round(config.mission.duration_s * 1e6))
+    reports = [r.firmware.report() for r in setup.robots]
+    assert reports[0].state == "done" and reports[0].degraded == ("radio",)
+    assert reports[0].records_held == ROUNDS
+    for rep in reports[1:]:
+        assert rep.state == "done" and rep.records_held == ROUNDS * (len(reports) - 1)

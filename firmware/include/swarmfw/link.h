@@ -86,7 +86,8 @@ enum link_msg_state {
 	LINK_MSG_SENDING = 2,     /* fragments going out (first round, a repeat or a repair) */
 	LINK_MSG_REPAIR_WAIT = 3, /* NACK: waiting for NACKs after a round */
 	LINK_MSG_DONE = 4,        /* finished (unicast: every fragment acked); buffer free */
-	LINK_MSG_FAILED = 5,      /* unicast: a fragment got no ack after the retries; buffer free */
+	LINK_MSG_FAILED = 5,      /* a fragment got no ack (unicast) or could not be sent after the
+				   * retries, or the message was aborted; buffer free */
 };
 
 /* link_config_default() gives the values in parentheses. */
@@ -145,7 +146,7 @@ struct link_stats {
 	uint32_t nacks_late;         /* ... for a message no longer in the outbox or out of rounds */
 	uint32_t backoffs;           /* busy channel looks */
 	uint32_t floor_holds;        /* looks at a large message held by the floor */
-	uint32_t unicast_failures;   /* link_tx_done with a failure */
+	uint32_t unicast_failures;   /* link_tx_done with a failure (a broadcast's too) */
 	uint32_t messages_queued;
 	uint32_t messages_done;
 	uint32_t messages_failed;
@@ -244,8 +245,21 @@ int32_t link_next_packet(struct link *l, uint64_t now_us, bool channel_busy,
 			 struct link_packet *out, uint64_t *wake_us);
 
 /* The outcome of the packet in flight: FW_OK (sent; acked if it asked for an ack), or any
- * failure status (FW_ERR_TIMEOUT: no ack). FW_ERR_STATE if no packet is in flight. */
+ * failure status (FW_ERR_TIMEOUT: no ack; any other: the radio could not send it). A failed
+ * packet, unicast or broadcast, is not counted as sent: it goes again after a random backoff,
+ * up to unicast_retries times, then its message FAILED. FW_ERR_STATE if no packet is in
+ * flight; FW_OK (nothing changes) when its message was aborted meanwhile. */
 int32_t link_tx_done(struct link *l, int32_t status, uint64_t now_us);
+
+/* Ends the outbox message with this id, if QUEUED, SENDING or REPAIR_WAIT, as FAILED: its
+ * buffer is the caller's again (a packet in flight was already copied out by the radio;
+ * its link_tx_done() still follows). FW_OK, FW_ERR_NOT_FOUND (no active message has it),
+ * FW_ERR_INVALID_ARG. */
+int32_t link_abort(struct link *l, uint8_t message_id);
+
+/* The radio is gone: every active outbox message FAILED, every NACK timer disarmed (nothing
+ * can go out). *aborted (may be NULL) gets how many messages ended. FW_OK, FW_ERR_INVALID_ARG. */
+int32_t link_abort_all(struct link *l, uint32_t *aborted);
 
 /*
  * One received packet (1..32 bytes, any pipe). For time-critical messages pass the time the

@@ -133,6 +133,27 @@ static void transmit_next(struct fw_robot *robot, uint64_t now_us, uint64_t *wak
 	*wake_us = d->radio_wake_us < *wake_us ? d->radio_wake_us : *wake_us;
 }
 
+/* The radio failed: nothing in the outbox can go out any more. Every message still waiting
+ * or repairing fails at once, so that whoever waits for one (listen's share phase) goes on
+ * instead of waiting for ever. */
+static void radio_lost(struct fw_robot *robot, uint64_t now_us)
+{
+	struct fw_comms *c = &robot->comms;
+	uint32_t aborted = 0u;
+
+	if (c->in_flight) {
+		c->in_flight = false;
+		(void)link_tx_done(&c->link, robot->dev.fault[FW_DEVICE_RADIO], now_us);
+	}
+	if (c->radio_lost) {
+		return;
+	}
+	c->radio_lost = true;
+	(void)link_abort_all(&c->link, &aborted);
+	(void)hal_logf(&robot->hal, HAL_LOG_WARNING, "robot %u: radio failed, %u messages dropped",
+		       robot->cfg.robot_id, aborted);
+}
+
 int32_t fw_comms_service(struct fw_robot *robot, uint64_t now_us, uint64_t *wake_us)
 {
 	struct fw_comms *c = &robot->comms;
@@ -151,9 +172,8 @@ int32_t fw_comms_service(struct fw_robot *robot, uint64_t now_us, uint64_t *wake
 			(void)link_tx_done(&c->link, d->tx_status, now_us);
 		}
 	}
-	if ((d->failed & (1u << FW_DEVICE_RADIO)) != 0u && c->in_flight) {
-		c->in_flight = false;
-		(void)link_tx_done(&c->link, d->fault[FW_DEVICE_RADIO], now_us);
+	if ((d->failed & (1u << FW_DEVICE_RADIO)) != 0u) {
+		radio_lost(robot, now_us);
 	}
 	int32_t rc = link_poll(&c->link, now_us, &wake);
 	if (rc != FW_OK) {

@@ -39,6 +39,7 @@ struct fw_comms {
 	struct timesync clock;
 	bool in_flight;      /* a packet of the link is on the radio */
 	bool listen_first;   /* listen before talk (radio.listen_before_talk) */
+	bool radio_lost;     /* the radio failed and the outbox was aborted (link_abort_all) */
 	uint64_t heard_us;   /* when the radio last delivered a packet (HAL_WAKE_NEVER: never) */
 	uint64_t look_us;    /* LBT: the next look, after its random listen (HAL_WAKE_NEVER: none) */
 	uint32_t prng;       /* xorshift32 state of the listens, seeded with the link */

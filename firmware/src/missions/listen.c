@@ -192,6 +192,51 @@ static uint64_t share_slot_us(const struct fw_config *cfg)
 	return slot < fit ? slot : fit;
 }
 
+static bool radio_failed(const struct fw_robot *robot)
+{
+	return (robot->dev.failed & (1u << FW_DEVICE_RADIO)) != 0u;
+}
+
+/* The previous round's record may wait for its slot or still be repaired: its buffer is
+ * reused only once it is out of the outbox. Without a radio nothing will go out: the comms
+ * layer failed the outbox (fw_comms_service), and a record still waiting for its slot stays
+ * unsent. */
+static bool sharing_done(const struct fw_robot *robot)
+{
+	const struct fw_listen *l = &robot->m.listen;
+	uint32_t state = LINK_MSG_FREE;
+
+	if (radio_failed(robot)) {
+		return true;
+	}
+	if (l->share_pending != 0u) {
+		return false;
+	}
+	if (l->sharing == 0u ||
+	    link_message_state(&robot->comms.link, l->share_id, &state) != FW_OK) {
+		return true;
+	}
+	return state != LINK_MSG_QUEUED && state != LINK_MSG_SENDING && state != LINK_MSG_REPAIR_WAIT;
+}
+
+/* The previous round's record is not shared after all (the radio failed, or its broadcast
+ * outran the deadline): out of the outbox, so that its buffer can be reused. */
+static void share_give_up(struct fw_robot *robot)
+{
+	struct fw_listen *l = &robot->m.listen;
+
+	if (l->share_pending == 0u && (l->sharing == 0u || sharing_done(robot))) {
+		return;
+	}
+	(void)hal_logf(&robot->hal, HAL_LOG_WARNING, "robot %u: record %u not shared (%s)",
+		       robot->cfg.robot_id, l->share_round, radio_failed(robot) ? "no radio" : "late");
+	if (l->sharing != 0u) {
+		(void)link_abort(&robot->comms.link, l->share_id);
+	}
+	l->share_pending = 0u;
+	l->sharing = 0u;
+}
+
 /* The pending record goes into the outbox once its slot has come. Its time stamp is converted
  * to swarm time then, on the clock as it stands (a robot that missed the first beacons has
  * synchronised since, in most cases): what the band record says is what the report says. */
@@ -202,6 +247,10 @@ static void share_send_due(struct fw_robot *robot, uint64_t now_us, uint64_t *wa
 	uint16_t len = 0u;
 
 	if (l->share_pending == 0u) {
+		return;
+	}
+	if (radio_failed(robot)) {
+		share_give_up(robot);
 		return;
 	}
 	if (now_us < l->share_at_local_us) {
@@ -322,28 +371,15 @@ static int32_t share_entry(struct fw_robot *robot, uint64_t now_us)
 
 	rep->ready_us = now_us;
 	l->processed = 1u;
+	/* The previous round's record went out in its slot, during this round's record: a period
+	 * on, a broadcast still unfinished (a repair that never ends, a radio that hangs) is
+	 * given up, so that this round's record can take its buffer. */
+	l->ph.share_until_us = now_us + (uint64_t)robot->cfg.listen.period_ms * 1000u;
 	(void)hal_logf(&robot->hal, HAL_LOG_INFO,
 		       "robot %u: record %u of %u samples at %u mHz done, band record %u bytes",
 		       robot->cfg.robot_id, l->round, rep->samples, rep->sample_rate_mhz,
 		       rep->record_bytes);
 	return FW_OK;
-}
-
-/* The previous round's record may wait for its slot or still be repaired: its buffer is
- * reused only once it is out of the outbox. */
-static bool sharing_done(const struct fw_robot *robot)
-{
-	const struct fw_listen *l = &robot->m.listen;
-	uint32_t state = LINK_MSG_FREE;
-
-	if (l->share_pending != 0u) {
-		return false;
-	}
-	if (l->sharing == 0u ||
-	    link_message_state(&robot->comms.link, l->share_id, &state) != FW_OK) {
-		return true;
-	}
-	return state != LINK_MSG_QUEUED && state != LINK_MSG_SENDING && state != LINK_MSG_REPAIR_WAIT;
 }
 
 static int32_t share_step(struct fw_robot *robot, uint64_t now_us, struct fw_phase_ctx *ctx)
@@ -353,10 +389,12 @@ static int32_t share_step(struct fw_robot *robot, uint64_t now_us, struct fw_pha
 	uint32_t bands_len = 0u;
 
 	share_send_due(robot, now_us, &ctx->wake_us);
-	if (!sharing_done(robot)) {
-		wake_lower(ctx, now_us + LOCATE_PERIOD_US);
+	if (!sharing_done(robot) && now_us < l->ph.share_until_us) {
+		uint64_t wake = now_us + LOCATE_PERIOD_US;
+		wake_lower(ctx, wake < l->ph.share_until_us ? wake : l->ph.share_until_us);
 		return FW_PHASE_STAY;
 	}
+	share_give_up(robot);
 	/* The bands go where the message will carry them; the message is packed in its slot. */
 	int32_t rc = bands_record_pack(&l->bands, bands, BANDS_PACKED_MAX_BYTES, &bands_len);
 	if (rc != FW_OK) {
@@ -367,7 +405,7 @@ static int32_t share_step(struct fw_robot *robot, uint64_t now_us, struct fw_pha
 	uint64_t slots_swarm_us = l->start_swarm_us + (uint64_t)robot->cfg.imu.record_duration_ms * 1000u +
 				  SHARE_MARGIN_US; /* the round's first slot */
 	/* Without a radio the record is kept, not shared: the fault policy made that a degradation. */
-	if ((robot->dev.failed & (1u << FW_DEVICE_RADIO)) == 0u) {
+	if (!radio_failed(robot)) {
 		uint64_t at_swarm_us = slots_swarm_us + (uint64_t)robot->cfg.robot_id * slot_us;
 		l->share_bands_len = (uint16_t)bands_len;
 		l->share_round = l->round;

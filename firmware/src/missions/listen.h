@@ -58,6 +58,7 @@ struct fw_listen {
 			uint64_t start_local_us; /* the round's start, local time */
 		} record;
 		union fw_sampling_job process; /* the job under way: see `stage` (missions/sampling.h) */
+		uint64_t share_until_us;   /* share: give up on the previous record's broadcast then */
 		uint64_t collect_until_us; /* after the last round: give up waiting then */
 	} ph;
 };

@@ -679,9 +679,12 @@ int32_t link_tx_done(struct link *l, int32_t status, uint64_t now_us)
 	struct link_out *e = &l->out[l->inflight_index];
 	uint8_t index = l->inflight_fragment;
 	if (e->state != LINK_MSG_SENDING) {
-		return FW_OK; /* cannot happen: only tx_done ends a sending entry */
+		return FW_OK; /* aborted while in flight (link_abort): nothing left to account */
 	}
-	if (e->dest != LINK_DEST_BROADCAST && status != FW_OK) {
+	/* A send that failed did not put the fragment on the air, broadcast or not: it is not
+	 * counted as sent, and the fragment is tried again (a broadcast has no ack to wait for,
+	 * so only a failure of the radio itself gets here). */
+	if (status != FW_OK) {
 		l->stats.unicast_failures++;
 		e->attempts++;
 		if (e->attempts > l->cfg.unicast_retries) {
@@ -696,6 +699,50 @@ int32_t link_tx_done(struct link *l, int32_t status, uint64_t now_us)
 	mask_clear_bit(e->todo, index);
 	if (mask_first(e->todo, e->tx.count) < 0) {
 		out_round_end(l, e, now_us);
+	}
+	return FW_OK;
+}
+
+/* ---- aborting --------------------------------------------------------------------------------- */
+
+static bool out_abort(struct link *l, struct link_out *e)
+{
+	if (!out_active(e)) {
+		return false;
+	}
+	out_finish(l, e, LINK_MSG_FAILED);
+	return true;
+}
+
+int32_t link_abort(struct link *l, uint8_t message_id)
+{
+	if (!valid(l)) {
+		return FW_ERR_INVALID_ARG;
+	}
+	for (uint32_t i = 0; i < LINK_OUTBOX_ENTRIES; i++) {
+		struct link_out *e = &l->out[i];
+		if (e->tx.message_id == message_id && out_abort(l, e)) {
+			return FW_OK;
+		}
+	}
+	return FW_ERR_NOT_FOUND;
+}
+
+int32_t link_abort_all(struct link *l, uint32_t *aborted)
+{
+	uint32_t n = 0u;
+
+	if (!valid(l)) {
+		return FW_ERR_INVALID_ARG;
+	}
+	for (uint32_t i = 0; i < LINK_OUTBOX_ENTRIES; i++) {
+		n += out_abort(l, &l->out[i]) ? 1u : 0u;
+	}
+	for (uint32_t i = 0; i < FRAG_SLOTS; i++) {
+		nack_timer_disarm(l, (uint8_t)i); /* no NACK can go out either */
+	}
+	if (aborted != NULL) {
+		*aborted = n;
 	}
 	return FW_OK;
 }
