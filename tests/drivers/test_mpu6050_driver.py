@@ -356,6 +356,90 @@ def test_a_sensor_that_dies_during_a_record_ends_in_a_nack_fault():
     assert lib.mpu6050_record_poll(rig.dev, rig.clock.now_us, rig.next) == lib.FW_ERR_NACK
 
 
+def _record_until_reset(rig, n: int, reset_after_us: int):
+    buf = ffi.new("int16_t[]", n)
+    start = rig.clock.now_us
+    assert lib.mpu6050_record_start(rig.dev, buf, n, start) == lib.FW_OK
+    rc = lib.FW_ERR_BUSY
+    # until reset_after_us has passed and the FIFO is read out (a backlog counted before the
+    # reset would be read from the empty FIFO as zeros: the stuck check's case)
+    while rc == lib.FW_ERR_BUSY and (rig.clock.now_us < start + reset_after_us or rig.dev.rec.backlog):
+        rig.clock.now_us = rig.next[0] if rig.clock.now_us > start else start + 10_000
+        rc = lib.mpu6050_record_poll(rig.dev, rig.clock.now_us, rig.next)
+    assert rc == lib.FW_ERR_BUSY and rig.dev.rec.filled > 0
+    return buf, start
+
+
+def test_a_chip_that_resets_mid_record_is_a_device_fault_at_the_next_count():
+    # A brown-out: the chip comes back with its reset values ([RM 3]: PWR_MGMT_1 0x40, SLEEP,
+    # FIFO off), so FIFO_COUNT reads 0 for ever. mpu6050.h: a zero count two periods after the
+    # last count makes the driver read PWR_MGMT_1; SLEEP set is FW_ERR_DEVICE, logged.
+    rig = booted(source=normal_sine_source(17.0, 0.5 * G), config=QUIET)
+    period = rig.dev.rate.period_us
+    _buf, _ = _record_until_reset(rig, 1000, 600_000)
+    rig.model._power_on_reset(rig.clock.now_us)
+    assert rig.model.regs[m.PWR_MGMT_1] == 0x40
+    polls = 0
+    rc = lib.FW_ERR_BUSY
+    while rc == lib.FW_ERR_BUSY:
+        rig.clock.now_us = rig.next[0]
+        rc = lib.mpu6050_record_poll(rig.dev, rig.clock.now_us, rig.next)
+        polls += 1
+    assert rc == lib.FW_ERR_DEVICE and polls == 1  # at the first count after the reset
+    assert rig.dev.state == lib.MPU6050_STATE_FAULT and rig.dev.fault == lib.FW_ERR_DEVICE
+    assert any("PWR_MGMT_1 0x40: the chip reset during the record" in t for t in rig.log_text())
+    assert rig.dev.rec.filled < 1000 and period > 0
+
+
+def test_an_empty_fifo_on_an_awake_chip_is_not_a_reset():
+    # A zero count with SLEEP clear is no reset: the record goes on (here it fills, as the
+    # FIFO is fed again before the deadline).
+    rig = booted(source=normal_sine_source(17.0, 0.5 * G), config=QUIET)
+    _buf, _ = _record_until_reset(rig, 1000, 300_000)
+    off = rig.clock.now_us
+    rig.model._write_register(m.FIFO_EN, 0, off)  # nothing enters the FIFO for a while
+    zero_counts = 0
+    while rig.clock.now_us < off + 600_000:
+        rig.clock.now_us = rig.next[0]
+        assert lib.mpu6050_record_poll(rig.dev, rig.clock.now_us, rig.next) == lib.FW_ERR_BUSY
+        zero_counts += rig.dev.rec.count_us == rig.clock.now_us and rig.dev.rec.backlog == 0
+    assert zero_counts >= 2 and rig.model.fifo_count(rig.clock.now_us) == 0
+    rig.model._write_register(m.FIFO_EN, 0x08, rig.clock.now_us)  # accel X, Y, Z again
+    rc = lib.FW_ERR_BUSY
+    while rc == lib.FW_ERR_BUSY:
+        rig.clock.now_us = rig.next[0]
+        rc = lib.mpu6050_record_poll(rig.dev, rig.clock.now_us, rig.next)
+    assert rc == lib.FW_OK and rig.dev.state == lib.MPU6050_STATE_READY
+
+
+@pytest.mark.parametrize("margin_ms", [100, 7])
+def test_a_record_that_stops_filling_times_out_at_its_documented_deadline(margin_ms):
+    # mpu6050.h: not full by start + n * period * 5/4 + record_margin_ms: FW_ERR_TIMEOUT, and
+    # record_poll's wake-up never lies beyond that deadline.
+    n = 400
+    rig = booted(source=normal_sine_source(17.0, 0.5 * G), config=QUIET, record_margin_ms=margin_ms)
+    period = rig.dev.rate.period_us
+    _buf, start = _record_until_reset(rig, n, 200_000)
+    rig.model._write_register(m.FIFO_EN, 0, rig.clock.now_us)  # awake, but the FIFO is not fed
+    deadline = start + n * period + n * period // 4 + margin_ms * 1000
+    rc = lib.FW_ERR_BUSY
+    while rc == lib.FW_ERR_BUSY:
+        assert rig.next[0] <= deadline + 1
+        rig.clock.now_us = rig.next[0]
+        rc = lib.mpu6050_record_poll(rig.dev, rig.clock.now_us, rig.next)
+    assert rc == lib.FW_ERR_TIMEOUT and rig.clock.now_us == deadline + 1
+    assert rig.dev.state == lib.MPU6050_STATE_FAULT
+    assert rig.model.regs[m.USER_CTRL] & m.USER_FIFO_EN == 0  # the FIFO is switched off
+    assert any(f"record not full in time ({rig.dev.rec.filled} of {n} samples)" in t
+               for t in rig.log_text())
+
+
+def test_the_record_margin_is_checked():
+    for bad in (0, 60001):
+        rig = make_mpu_rig(record_margin_ms=bad)
+        assert rig.init() == lib.FW_ERR_CONFIG
+
+
 def test_a_bus_held_low_is_a_timeout_and_not_retried():
     faults = I2cFaults()
     rig = booted(faults=faults)

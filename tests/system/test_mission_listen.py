@@ -186,6 +186,23 @@ def test_a_faulty_imu_puts_the_robot_in_its_fault_state(faults, expected):
     assert any("fault" in line.text for line in hardware.log)
 
 
+def test_an_imu_that_resets_mid_record_ends_in_the_fault_state_not_a_hang():
+    # A brown-out at 4 s, during the first record (3-5 s): the chip comes back asleep with its
+    # FIFO off (its reset values, [RM 3]); the driver sees it at its next FIFO count.
+    scheduler = Scheduler()
+    swarm = Swarm(scheduler)
+    hardware = RobotHardware(clock=lambda: scheduler.now_us, seed=0)
+    model = attach_mpu6050(hardware, SyntheticSource(), np.random.default_rng(0))
+    robot = swarm.add(hardware, updated(FirmwareConfig(), imu={"record_duration_ms": 2000}))
+    swarm.run(until_us=4_000_000)
+    assert (robot.firmware.report().state, robot.firmware.report().phase) == ("running", "record")
+    model._power_on_reset(scheduler.now_us)
+    swarm.run(until_us=6_000_000)  # before the record's deadline: 3 s + 2.5 s + 0.1 s
+    report = robot.firmware.report()
+    assert (report.state, report.fault) == ("fault", "FW_ERR_DEVICE")
+    assert any("the chip reset during the record" in line.text for line in hardware.log)
+
+
 def test_two_processes_give_the_same_metrics_bit_for_bit(tmp_path):
     """Same seed, same result, across interpreters too (hash randomization differs per process)."""
     import os

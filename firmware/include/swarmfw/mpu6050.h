@@ -57,6 +57,14 @@
  * fault state with FW_ERR_OVERFLOW. record_poll's next wake-up keeps the FIFO at most half full
  * (85 samples) when the caller honours it.
  *
+ * A record that does not fill. A chip that browns out and comes back with its reset values
+ * [RM 3] is asleep with its FIFO off: FIFO_COUNT reads 0 for ever, without an overflow. So a
+ * count of 0 read two periods or more after the FIFO (re)started or was last counted makes
+ * the driver read PWR_MGMT_1: SLEEP set means the chip reset, FW_ERR_DEVICE (logged). Whatever
+ * else stops the samples, a record not full by start_us + n_samples * period * 5/4 +
+ * cfg.record_margin_ms (from its last restart) ends in FW_ERR_TIMEOUT, logged with the samples
+ * it holds; record_poll's wake-up is never later than that deadline.
+ *
  * Errors and retries. Every transfer is checked, logged in one line naming the instance
  * ("mpu6050[0]@0x68: read FIFO_COUNT failed (-4)") and returned. The datasheets prescribe no
  * retry; an I2C NACK means the slave could not take the byte now (I2C specification UM10204
@@ -101,6 +109,8 @@
  * oscillators the chip may clock from vary by 1 % over temperature [PS 7.15]) of its clock
  * bracket; a read that may have straddled a sample is not used, the driver asks to be
  * polled again half a period later. */
+/* A record's slack beyond a quarter more than its nominal length (cfg.record_margin_ms). */
+#define MPU6050_RECORD_MARGIN_MS 100
 #define MPU6050_STAMP_GUARD_US 4
 #define MPU6050_STAMP_GUARD_SHIFT 6
 
@@ -155,7 +165,8 @@ struct mpu6050_config {
 	uint8_t max_overflow_restarts; /* restarts of one record allowed before FW_ERR_OVERFLOW, 1..255 */
 	uint8_t irq_line;         /* enum hal_irq_line of the INT pin (HAL_IRQ_IMU) */
 	uint16_t stuck_run_samples; /* identical samples in a row that mean "stuck"; 0: no check */
-	uint16_t reserved2;
+	uint16_t record_margin_ms; /* a record not full by start + n_samples * period * 5/4 + this
+				    * ends in FW_ERR_TIMEOUT, 1..60000 (MPU6050_RECORD_MARGIN_MS) */
 	uint32_t sample_rate_hz;  /* requested; the nearest achievable rate is used */
 };
 

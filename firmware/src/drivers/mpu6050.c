@@ -27,6 +27,7 @@
 
 #define PWR1_DEVICE_RESET 0x80u
 #define PWR1_RESET_VALUE 0x40u  /* [RM 3]: register 107 resets to 0x40: SLEEP */
+#define PWR1_SLEEP 0x40u        /* [RM 4.28]: SLEEP; set by a power-on reset */
 #define PWR1_CLKSEL_PLL_XGYRO 0x01u /* [RM 4.28]: a gyro reference is recommended */
 #define USER_CTRL_FIFO_EN 0x40u
 #define USER_CTRL_FIFO_RESET 0x04u
@@ -56,6 +57,7 @@ void mpu6050_config_default(struct mpu6050_config *cfg)
 		.max_overflow_restarts = 3,
 		.irq_line = HAL_IRQ_IMU,
 		.stuck_run_samples = STUCK_RUN_DEFAULT,
+		.record_margin_ms = MPU6050_RECORD_MARGIN_MS,
 		.sample_rate_hz = 400,
 	};
 }
@@ -143,7 +145,8 @@ static int32_t config_check(const struct mpu6050_config *cfg)
 		  cfg->dlpf_cfg <= 6u && cfg->accel_range <= MPU6050_ACCEL_16G &&
 		  cfg->gyro_range <= MPU6050_GYRO_2000DPS && cfg->normal_axis <= MPU6050_AXIS_Z &&
 		  cfg->sample_rate_hz != 0u && cfg->max_overflow_restarts != 0u &&
-		  cfg->irq_line < HAL_IRQ_COUNT;
+		  cfg->irq_line < HAL_IRQ_COUNT && cfg->record_margin_ms != 0u &&
+		  cfg->record_margin_ms <= 60000u;
 	return ok ? FW_OK : FW_ERR_CONFIG;
 }
 
@@ -568,7 +571,62 @@ static int32_t record_advance(struct mpu6050_dev *dev, uint64_t now_us, bool lat
 	return record_finish(dev);
 }
 
+static int32_t record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *next_wake_us);
+
+/* A record fills in n_samples periods from its (re)start: a quarter more plus the margin
+ * covers late polls and the restarts' own time; past that, the chip is not delivering. */
+static uint64_t record_deadline_us(const struct mpu6050_dev *dev)
+{
+	uint64_t span_us = (uint64_t)dev->rec.n_samples * dev->rate.period_us;
+
+	return dev->rec.start_us + span_us + span_us / 4u + (uint64_t)dev->cfg.record_margin_ms * 1000u;
+}
+
+static int32_t record_timeout(struct mpu6050_dev *dev)
+{
+	(void)hal_logf(dev->hal, HAL_LOG_ERROR, "mpu6050[%u]@0x%02x: record not full in time (%u of %u samples)",
+		       (uint32_t)dev->cfg.instance, (uint32_t)dev->cfg.addr7, dev->rec.filled,
+		       dev->rec.n_samples);
+	(void)fifo_stop(dev);
+	return fault_enter(dev, FW_ERR_TIMEOUT);
+}
+
+/* FIFO_COUNT 0 although two periods have passed since the FIFO (re)started or was last
+ * counted: at least one frame should be there. A chip that lost power came back with its
+ * reset values [RM 3]: PWR_MGMT_1 0x40, asleep, FIFO off; then nothing more will come. */
+static int32_t record_check_alive(struct mpu6050_dev *dev, uint64_t now_us)
+{
+	uint64_t since_us = dev->rec.count_us > dev->rec.start_us ? dev->rec.count_us : dev->rec.start_us;
+	uint8_t pwr = 0u;
+
+	if (now_us < since_us + 2u * (uint64_t)dev->rate.period_us) {
+		return FW_OK;
+	}
+	int32_t rc = reg_read(dev, REG_PWR_MGMT_1, &pwr, 1u, "PWR_MGMT_1");
+	if (rc != FW_OK) {
+		return fault_enter(dev, rc);
+	}
+	if ((pwr & PWR1_SLEEP) != 0u) {
+		(void)hal_logf(dev->hal, HAL_LOG_ERROR,
+			       "mpu6050[%u]@0x%02x: FIFO empty and PWR_MGMT_1 0x%02x: the chip reset during the record",
+			       (uint32_t)dev->cfg.instance, (uint32_t)dev->cfg.addr7, (uint32_t)pwr);
+		return fault_enter(dev, FW_ERR_DEVICE);
+	}
+	return FW_OK;
+}
+
 int32_t mpu6050_record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *next_wake_us)
+{
+	int32_t rc = record_poll(dev, now_us, next_wake_us);
+
+	if (rc == FW_ERR_BUSY && dev->state == MPU6050_STATE_RECORDING) {
+		uint64_t deadline_us = record_deadline_us(dev) + 1u;
+		*next_wake_us = deadline_us < *next_wake_us ? deadline_us : *next_wake_us;
+	}
+	return rc;
+}
+
+static int32_t record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *next_wake_us)
 {
 	uint8_t status = 0;
 	uint8_t count_be[2] = {0};
@@ -582,6 +640,9 @@ int32_t mpu6050_record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *
 	}
 	if (dev->state != MPU6050_STATE_RECORDING) {
 		return FW_ERR_STATE;
+	}
+	if (now_us > record_deadline_us(dev)) {
+		return record_timeout(dev);
 	}
 	if (dev->rec.backlog > 0u && !record_fifo_past_half(dev, now_us)) {
 		return record_advance(dev, now_us, false, HAL_WAKE_NEVER, next_wake_us);
@@ -610,6 +671,12 @@ int32_t mpu6050_record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *
 	}
 	if ((status & INT_FIFO_OFLOW) != 0u || count % MPU6050_FRAME_BYTES != 0u) {
 		return record_overflow(dev, now_us, next_wake_us, count);
+	}
+	if (count == 0u) {
+		rc = record_check_alive(dev, now_us);
+		if (rc != FW_OK) {
+			return rc;
+		}
 	}
 	uint32_t frames = count / MPU6050_FRAME_BYTES;
 	uint32_t left = dev->rec.n_samples - dev->rec.filled;
