@@ -316,6 +316,68 @@ def test_nack_repair_fills_the_gaps_of_every_receiver():
     assert a.state(mid) == lib.LINK_MSG_DONE
 
 
+def _nack(target_sender: int, mid: int, count: int, missing_set, sender: int = 9,
+          message_id: int = 0) -> list[bytes]:
+    missing = bytearray(lib.FRAG_MASK_BYTES)
+    for i in missing_set:
+        missing[i // 8] |= 1 << (i % 8)
+    nack = pack(lib.MSG_TYPE_NACK, target_sender=target_sender, target_message_id=mid,
+                count=count, missing=bytes(missing[:(count + 7) // 8]))
+    return fragments(nack, sender=sender, message_id=message_id, type_=lib.MSG_TYPE_NACK)
+
+
+@pytest.mark.parametrize("rounds_max", [0, 2, 5])
+def test_nacks_while_sending_cannot_keep_a_broadcast_going(rounds_max):
+    # link.h: each round sends each fragment at most once, so a message costs at most
+    # (nack_rounds_max + 1) * count packets, however many NACKs come and whenever: here a
+    # hostile node NACKs every fragment after every packet it hears.
+    a = Link(3, nack_rounds_max=rounds_max)
+    _, mid = a.send(BROADCAST, big(500))
+    count = len(fragments(big(500)))
+    now, sent, nack_id = 200_000, [], 0
+    for _ in range(20_000):
+        rc, pkt, wake = a.next_packet(now)
+        if rc != OK:
+            if a.state(mid) == lib.LINK_MSG_DONE:
+                break
+            now = max(now + 1, wake if wake != NEVER else now + 1000)
+            continue
+        sent.append(pkt.data[3])
+        a.tx_done(OK, now)
+        for f in _nack(3, mid, count, range(count), message_id=nack_id & 0xFF):
+            a.receive(f, now)
+        nack_id += 1
+        now += 400
+    assert a.state(mid) == lib.LINK_MSG_DONE
+    assert len(sent) == (rounds_max + 1) * count
+    # round after round, in order: never a fragment twice within one round
+    assert sent == list(range(count)) * (rounds_max + 1)
+
+
+def test_a_nack_that_comes_while_the_round_goes_out_is_served_in_the_next_round():
+    a, b = Link(1), Link(2)
+    message = big(300)
+    _, mid = a.send(BROADCAST, message)
+    count = len(fragments(message))
+    now, sent = 0, []
+    while a.state(mid) != lib.LINK_MSG_DONE:
+        rc, pkt, wake = a.next_packet(now)
+        if rc != OK:
+            now = wake
+            continue
+        index = pkt.data[3]
+        sent.append(index)
+        if not (index == 2 and sent.count(2) == 1):  # b loses fragment 2 once
+            b.receive(pkt.data, now)
+        a.tx_done(OK, now)
+        if len(sent) == 6:  # mid-round, b (early, as a hidden node may) NACKs fragment 2
+            for f in _nack(1, mid, count, {2}, sender=2):
+                a.receive(f, now)
+        now += 500
+    assert sent == list(range(count)) + [2]  # once in its round, once in the next
+    assert [m[2] for m in b.take_all()] == [message]
+
+
 def test_a_receiver_gives_up_nacking_after_nacks_max():
     a, r = Link(1), Link(2, nacks_max=3)
     message = big(200)

@@ -30,7 +30,10 @@
  *   progress (after a NACK that got no ack: NACK_FAIL_RETRY_US plus a slot), at most
  *   nacks_max times. The sender waits nack_window_us after each round (or the first
  *   NACK + nack_jitter_us + LINK_NACK_GATHER_US, whichever is sooner) and rebroadcasts the
- *   union of the missing sets: at most nack_rounds_max repair rounds. A receiver that got no
+ *   union of the missing sets: at most nack_rounds_max repair rounds. A NACK that comes
+ *   while a round is still going out adds its fragments to the next round (not to this one,
+ *   which would send them again and again): each round sends each fragment at most once, so
+ *   a message costs at most (nack_rounds_max + 1) * count packets, whatever the NACKs. A receiver that got no
  *   fragment at all cannot NACK: at the losses this is built for (<= 0.5) that happens with
  *   probability 0.5^count. A one-fragment broadcast (a sample, a beacon) gives a receiver
  *   nothing to NACK from: under LINK_REPAIR_NACK it is sent repeat_count times instead.
@@ -167,7 +170,13 @@ struct link_out {
 	uint32_t order;      /* queue order */
 	uint64_t wait_until_us; /* REPAIR_WAIT: end of the wait; SENDING: not before (retry) */
 	struct frag_tx tx;
-	uint8_t copy[LINK_COPY_MAX_BYTES];
+	/* A copied message has one fragment and is never NACK-repaired; a NACK-repaired one has
+	 * more than one and is never copied: the two share the bytes. */
+	union {
+		uint8_t copy[LINK_COPY_MAX_BYTES];
+		uint8_t next[FRAG_MASK_BYTES]; /* NACK: fragments NACKed while SENDING, for the
+						* next round */
+	} u;
 };
 
 /* Internal: a receiver's NACK timer for one reassembly slot. */

@@ -14,6 +14,8 @@
 _Static_assert(LINK_COPY_MAX_BYTES == MSG_SINGLE_MAX_BYTES, "one-fragment messages are copied");
 _Static_assert(LINK_PACKET_MAX_BYTES == FRAG_PACKET_MAX_BYTES, "a link packet is a fragment");
 _Static_assert(FRAG_SLOTS < 255 && LINK_OUTBOX_ENTRIES < 255, "indices fit a byte");
+_Static_assert(LINK_COPY_MAX_BYTES <= FRAG_DATA_MAX_BYTES - FRAG_CRC_BYTES,
+	       "a copied message is one fragment, never NACK-repaired: copy and next share memory");
 
 #define LINK_MAGIC 0x4C494E4Bu /* "LINK" */
 #define INFLIGHT_NONE 0u
@@ -251,8 +253,8 @@ int32_t link_send(struct link *l, uint8_t dest, const uint8_t *msg, uint16_t len
 	*e = (struct link_out){.dest = dest, .order = l->next_order++, .wait_until_us = 0u};
 	const uint8_t *source = msg;
 	if (len <= LINK_COPY_MAX_BYTES) {
-		memcpy(e->copy, msg, len);
-		source = e->copy;
+		memcpy(e->u.copy, msg, len);
+		source = e->u.copy;
 	}
 	uint8_t count;
 	(void)frag_fragment_count(len, &count);
@@ -328,6 +330,13 @@ static void out_round_end(struct link *l, struct link_out *e, uint64_t now_us)
 	if ((e->tx.flags & FRAG_FLAG_REPAIR) != 0u) {
 		e->state = LINK_MSG_REPAIR_WAIT;
 		e->wait_until_us = now_us + l->cfg.nack_window_us;
+		/* what was NACKed while this round went out is the next round's */
+		memcpy(e->todo, e->u.next, FRAG_MASK_BYTES);
+		memset(e->u.next, 0, FRAG_MASK_BYTES);
+		if (mask_first(e->todo, e->tx.count) >= 0) {
+			e->wait_until_us = min_u64(e->wait_until_us,
+						   now_us + l->cfg.nack_jitter_us + LINK_NACK_GATHER_US);
+		}
 		return;
 	}
 	e->round++;
@@ -353,8 +362,13 @@ static void nack_apply(struct link *l, const struct msg_nack *n, uint64_t now_us
 		if (e->round >= l->cfg.nack_rounds_max) {
 			break; /* out of rounds: counted late below */
 		}
+		/* While a round goes out its todo only shrinks: a NACKed fragment not still to come
+		 * in this round waits for the next (see link.h). */
+		uint8_t *mask = e->state == LINK_MSG_SENDING ? e->u.next : e->todo;
 		for (uint32_t b = 0; b < FRAG_MASK_BYTES; b++) {
-			e->todo[b] = (uint8_t)(e->todo[b] | n->missing[b]);
+			uint8_t add = e->state == LINK_MSG_SENDING ? (uint8_t)(n->missing[b] & ~e->todo[b])
+								   : n->missing[b];
+			mask[b] = (uint8_t)(mask[b] | add);
 		}
 		if (e->state == LINK_MSG_REPAIR_WAIT) {
 			/* gather the other receivers' NACKs, then repair */
