@@ -53,9 +53,9 @@ CASES = {
     "position request": (lib.MSG_TYPE_POSITION_REQUEST, dict(seq=0xBEEF),
                          struct.pack("<BBH", V, 2, 0xBEEF)),
     "position reply": (lib.MSG_TYPE_POSITION_REPLY,
-                       dict(robot_id=9, seq=77, x_mm=-1234, y_mm=998877, heading_cdeg=-17999,
+                       dict(robot_id=9, seq=77, x_mm=-1234, y_mm=32767, heading_cdeg=-17999,
                             fix_us=123456789012),
-                       struct.pack("<BBBHiihQ", V, 3, 9, 77, -1234, 998877, -17999, 123456789012)),
+                       struct.pack("<BBBHiihQ", V, 3, 9, 77, -1234, 32767, -17999, 123456789012)),
     "time beacon": (lib.MSG_TYPE_TIME_BEACON, dict(swarm_us=(1 << 40) + 5, seq=65535),
                     struct.pack("<BBQH", V, 4, (1 << 40) + 5, 65535)),
     "sample": (lib.MSG_TYPE_SAMPLE,
@@ -159,6 +159,11 @@ BAD_FIELDS = {
     "battery 101": (lib.MSG_TYPE_HEARTBEAT, dict(battery_percent=101)),
     "heading 18000": (lib.MSG_TYPE_POSITION_REPLY, dict(heading_cdeg=18000)),
     "heading -18001": (lib.MSG_TYPE_POSITION_REPLY, dict(heading_cdeg=-18001)),
+    # msg.h: |x_mm|, |y_mm| <= MSG_POSITION_MM_MAX; x_mm * 1000 must fit an int32 (um)
+    "position x 32768": (lib.MSG_TYPE_POSITION_REPLY, dict(x_mm=32768)),
+    "position x -32768": (lib.MSG_TYPE_POSITION_REPLY, dict(x_mm=-32768)),
+    "position y 3000000": (lib.MSG_TYPE_POSITION_REPLY, dict(y_mm=3_000_000)),
+    "position y int32 min": (lib.MSG_TYPE_POSITION_REPLY, dict(y_mm=-2**31)),
     "sample 0 modes": (lib.MSG_TYPE_SAMPLE, dict(modes=0)),
     "sample 5 modes": (lib.MSG_TYPE_SAMPLE, dict(modes=5)),
     "sample start 2^48": (lib.MSG_TYPE_SAMPLE, dict(modes=1, start_us=1 << 48)),
@@ -231,6 +236,16 @@ def _forge(type_: int, f: dict) -> bytes | None:
         return struct.pack("<BBQiiH", V, 5, f["start_us"], f["x_mm"], f["y_mm"],
                            f["record_seq"]) + f["bands"]
     raise AssertionError(type_)
+
+
+@pytest.mark.parametrize("x_mm, y_mm", [(32767, -32767), (-32767, 32767), (0, 0)])
+def test_a_position_reply_at_the_bound_is_taken_and_its_micrometres_fit_an_int32(x_mm, y_mm):
+    assert lib.MSG_POSITION_MM_MAX == 32767
+    rc, parsed = parse(pack(lib.MSG_TYPE_POSITION_REPLY, robot_id=0, seq=1, x_mm=x_mm,
+                            y_mm=y_mm, heading_cdeg=0, fix_us=0))
+    r = parsed.u.position_reply
+    assert rc == OK and (r.x_mm, r.y_mm) == (x_mm, y_mm)
+    assert all(-2**31 <= v * 1000 < 2**31 for v in (r.x_mm, r.y_mm))
 
 
 def test_the_reserved_byte_of_a_map_must_be_zero():

@@ -357,3 +357,23 @@ def test_a_plate_beyond_the_navigation_s_range_is_refused_by_name():
                                         "thickness_m": 0.05}})
     with pytest.raises(ConfigError, match=r"plate\.size_m: a 40\.0 m x 1\.0 m plate"):
         check_config(Config(firmware=updated(FirmwareConfig(), mission="explore")), big)
+
+
+@pytest.mark.parametrize("pose_m, taken", [((0.5, 0.5), True), ((1.09, -0.09), True),
+                                            ((1.2, 0.5), False), ((0.5, -30.0), False)])
+def test_a_fix_off_the_plate_by_more_than_the_margin_is_refused(monkeypatch, pose_m, taken):
+    """config.h FW_FIX_MARGIN_MM (100 mm): a position reply farther off the 1 m plate is no
+    place the robot can stand; it is refused (logged) and the robot asks again."""
+    setup = build_mission(Config(mission=MissionConfig(robots=1, duration_s=2.0, seed=3),
+                                 firmware=updated(FirmwareConfig(), mission="explore")),
+                          progress=False)
+    monkeypatch.setattr(setup.station, "pose", lambda robot, now: (*pose_m, 0.0))
+    setup.swarm.run(2_000_000)
+    report = setup.robots[0].firmware.explore_report()
+    refused = [line.text for line in setup.devices[0].hardware.log if "off the plate refused" in line.text]
+    assert (report.fixes > 0) == taken
+    assert bool(refused) == (not taken)
+    if not taken:
+        x_mm, y_mm = (round(v * 1000) for v in pose_m)
+        assert refused[0] == f"robot 0: fix ({x_mm}, {y_mm}) mm off the plate refused"
+        assert setup.station.replies_sent >= 2  # asked again

@@ -32,6 +32,10 @@
 /* Longest log line, terminator included. */
 #define FW_LOG_LINE_MAX 96
 
+/* A position fix farther off the plate than this (mm, beyond any edge) is refused: the
+ * robot cannot stand there (its body is 60 mm long), the reply is wrong. */
+#define FW_FIX_MARGIN_MM 100
+
 /* Radio packets the interrupt path can hold for the step (34 bytes each). The chip's own FIFO
  * holds 3, which back-to-back packets fill in about 1.5 ms. */
 #define FW_RADIO_RING_PACKETS 8

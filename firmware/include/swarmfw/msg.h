@@ -17,7 +17,8 @@
  *   MSG_TYPE_HEARTBEAT (8 B)            u32 seq, u8 state, u8 battery_percent (0..100, 255:
  *                                        unknown), u16 records_held
  *   MSG_TYPE_POSITION_REQUEST (2 B)     u16 seq (echoed by the reply)
- *   MSG_TYPE_POSITION_REPLY (21 B)      u8 robot_id (whose pose), u16 seq, i32 x_mm, i32 y_mm,
+ *   MSG_TYPE_POSITION_REPLY (21 B)      u8 robot_id (whose pose), u16 seq, i32 x_mm, i32 y_mm
+ *                                        (each within +-MSG_POSITION_MM_MAX),
  *                                        i16 heading_cdeg (hundredths of a degree,
  *                                        -18000..17999, counter-clockwise from +x),
  *                                        u64 fix_us (swarm time of the fix)
@@ -57,6 +58,9 @@
 
 #include <stdint.h>
 
+/* A position reply's coordinates lie within +-this (mm): 32.8 m, more than any plate, and
+ * a coordinate in um still fits an int32. */
+#define MSG_POSITION_MM_MAX 32767
 #define MSG_VERSION 1
 #define MSG_HEADER_BYTES 2
 #define MSG_SINGLE_MAX_BYTES 24   /* largest message that fits one fragment */

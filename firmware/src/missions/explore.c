@@ -157,7 +157,14 @@ static void fix_take(struct fw_robot *robot, const struct msg_position_reply *r)
 	if (e->fix_pending == 0u || r->seq != e->fix_seq) {
 		return; /* not asked for, or an old request's late reply */
 	}
-	const struct nav_pose fix = {.x_um = r->x_mm * 1000, .y_um = r->y_mm * 1000,
+	if (!fw_position_on_plate(&robot->cfg, r->x_mm, r->y_mm)) {
+		(void)hal_logf(&robot->hal, HAL_LOG_WARNING, "robot %u: fix (%d, %d) mm off the plate refused",
+			       robot->cfg.robot_id, r->x_mm, r->y_mm);
+		return; /* still pending: asked again */
+	}
+	/* msg_parse bounds both to +-MSG_POSITION_MM_MAX: in um they fit an int32 */
+	const struct nav_pose fix = {.x_um = (int32_t)((int64_t)r->x_mm * 1000),
+				     .y_um = (int32_t)((int64_t)r->y_mm * 1000),
 				     .heading = turn32_of_mdeg((int32_t)r->heading_cdeg * 10)};
 	motion_pose_set(&e->motion, &fix);
 	e->fix_pending = 0u;

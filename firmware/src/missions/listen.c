@@ -77,6 +77,11 @@ static void listen_on_message(struct fw_robot *robot, const struct link_message 
 
 	(void)now_us;
 	if (m->type == MSG_TYPE_POSITION_REPLY && m->u.position_reply.robot_id == robot->cfg.robot_id) {
+		if (!fw_position_on_plate(&robot->cfg, m->u.position_reply.x_mm, m->u.position_reply.y_mm)) {
+			(void)hal_logf(&robot->hal, HAL_LOG_WARNING, "robot %u: fix (%d, %d) mm off the plate refused",
+				       robot->cfg.robot_id, m->u.position_reply.x_mm, m->u.position_reply.y_mm);
+			return;
+		}
 		l->x_mm = m->u.position_reply.x_mm;
 		l->y_mm = m->u.position_reply.y_mm;
 		l->located = 1u;

@@ -21,6 +21,7 @@
 #include "swarmfw/work.h"
 
 struct fw_robot;
+struct fw_config;
 
 enum fw_phase_verdict {
 	FW_PHASE_STAY = 0, /* not finished: call again (at ctx.wake_us, or on an interrupt) */
@@ -60,6 +61,10 @@ struct fw_mission {
 	void (*on_message)(struct fw_robot *robot, const struct link_message *raw,
 			   const struct msg *m, uint64_t now_us);
 };
+
+/* Whether a position (mm) lies on the configured plate or off it by at most FW_FIX_MARGIN_MM:
+ * a position reply elsewhere names no place the robot can stand, and is refused. */
+bool fw_position_on_plate(const struct fw_config *cfg, int32_t x_mm, int32_t y_mm);
 
 /* The mission of id `id` (enum fw_mission_id), NULL for an unknown id. */
 const struct fw_mission *fw_mission_get(uint32_t id);

@@ -3,6 +3,7 @@
 
 #include <stddef.h>
 
+#include "swarmfw/config.h"
 #include "swarmfw/fw.h"
 
 static const struct fw_mission *const missions[FW_MISSION_COUNT] = {
@@ -21,4 +22,13 @@ const char *fw_mission_name(uint32_t mission)
 	const struct fw_mission *m = fw_mission_get(mission);
 
 	return m != NULL ? m->name : NULL;
+}
+
+bool fw_position_on_plate(const struct fw_config *cfg, int32_t x_mm, int32_t y_mm)
+{
+	const int64_t m = FW_FIX_MARGIN_MM;
+
+	return (int64_t)x_mm >= -m && (int64_t)y_mm >= -m &&
+	       (int64_t)x_mm <= (int64_t)cfg->navigation.plate_x_mm + m &&
+	       (int64_t)y_mm <= (int64_t)cfg->navigation.plate_y_mm + m;
 }

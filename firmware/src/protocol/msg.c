@@ -91,7 +91,9 @@ static bool heartbeat_ok(const struct msg_heartbeat *m)
 
 static bool position_reply_ok(const struct msg_position_reply *m)
 {
-	return m->heading_cdeg >= HEADING_MIN_CDEG && m->heading_cdeg <= HEADING_MAX_CDEG;
+	return m->heading_cdeg >= HEADING_MIN_CDEG && m->heading_cdeg <= HEADING_MAX_CDEG &&
+	       m->x_mm >= -MSG_POSITION_MM_MAX && m->x_mm <= MSG_POSITION_MM_MAX &&
+	       m->y_mm >= -MSG_POSITION_MM_MAX && m->y_mm <= MSG_POSITION_MM_MAX;
 }
 
 static bool sample_ok(const struct msg_sample *m)
