@@ -288,3 +288,24 @@ def two_robot_link(seed: int = 1, loss: float = 0.0, **cfg: int) -> tuple[Schedu
     s.run(s.now_us + 2000)
     assert a.state == b.state == lib.NRF24L01_STATE_RX
     return s, medium, a, b
+
+
+def impostor_station(setup, node_id: int, beacon_period_us: int):
+    """A second supervisor on a mission's medium under a node id other than the base
+    station's: its beacons and position replies are what a robot gone wrong (or a forger)
+    would send. Its own pose lookup answers (0.123, 0.456) m."""
+    from host.radio.base_station import BaseStation, BaseStationConfig
+
+    station = BaseStation(setup.scheduler, Nrf24l01(setup.scheduler, setup.medium, name="impostor"),
+                          lambda robot, t: (0.123, 0.456, 0.0),
+                          BaseStationConfig(node_id=node_id, beacon_period_us=beacon_period_us,
+                                            channel=setup.config.radio.channel, seed=99))
+    station.start()
+    return station
+
+
+def position_reply(robot_id: int, x_mm: int, y_mm: int, seq: int) -> bytes:
+    from host.radio.base_station import pack_message
+
+    return pack_message(lib.MSG_TYPE_POSITION_REPLY, robot_id=robot_id, seq=seq, x_mm=x_mm,
+                        y_mm=y_mm, heading_cdeg=0, fix_us=0)

@@ -377,3 +377,21 @@ def test_a_fix_off_the_plate_by_more_than_the_margin_is_refused(monkeypatch, pos
         x_mm, y_mm = (round(v * 1000) for v in pose_m)
         assert refused[0] == f"robot 0: fix ({x_mm}, {y_mm}) mm off the plate refused"
         assert setup.station.replies_sent >= 2  # asked again
+
+
+def test_a_position_reply_from_a_robot_id_is_no_fix(monkeypatch):
+    """Only the base station (FW_BASE_STATION_ID) gives fixes: with its replies withheld, a
+    node under robot id 3 answering every seq the robot used gives it none."""
+    from helpers.radio import impostor_station, position_reply
+
+    setup = build_mission(Config(mission=MissionConfig(robots=1, duration_s=3.0, seed=3),
+                                 firmware=updated(FirmwareConfig(), mission="explore")),
+                          progress=False)
+    monkeypatch.setattr(setup.station, "_reply_position", lambda robot, seq, now: None)
+    impostor = impostor_station(setup, node_id=3, beacon_period_us=0)
+    setup.swarm.run(500_000)
+    for seq in range(1, 6):
+        impostor.send(0, position_reply(0, 500, 500, seq))
+    setup.swarm.run(3_000_000)
+    assert setup.robots[0].firmware.comms_report().link.messages_received >= 5
+    assert setup.robots[0].firmware.explore_report().fixes == 0

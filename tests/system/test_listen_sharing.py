@@ -18,6 +18,8 @@ from host.mission import run_mission
 from host.mission.references import record_groups
 from host.mission.setup import build_mission
 
+from helpers.radio import impostor_station, position_reply
+
 ROUNDS = 2
 
 
@@ -187,3 +189,39 @@ def test_a_radio_that_dies_while_its_record_is_queued_does_not_hang_the_robot():
     assert reports[0].records_held == ROUNDS
     for rep in reports[1:]:
         assert rep.state == "done" and rep.records_held == ROUNDS * (len(reports) - 1)
+
+
+def test_time_beacons_from_a_robot_id_are_not_taken():
+    # The swarm's clock is the base station's (FW_BASE_STATION_ID): with its beacons off and a
+    # node under robot id 2 beaconing every 100 ms, the robots take none.
+    config = updated(small(robots=2), base_station={"beacon_period_ms": 0})
+    setup = build_mission(config, progress=False)
+    impostor = impostor_station(setup, node_id=2, beacon_period_us=100_000)
+    setup.swarm.run(until_us=2_500_000)
+    assert len(impostor.beacons_sent) >= 20
+    for robot in setup.robots:
+        heard = robot.firmware.comms_report().link.messages_received
+        assert heard >= 20  # the beacons arrived...
+        assert robot.firmware.comms_report().beacons == 0  # ...and none was taken
+
+
+def test_a_position_reply_from_a_robot_id_changes_nothing():
+    # Robot 0 is located by the base station; a node under robot id 2 then sends it replies
+    # with another position: robot 0's band record still
+    # carries where the base station put it.
+    from host.binding import lib
+
+    config = small(robots=2)
+    setup = build_mission(config, progress=False)
+    impostor = impostor_station(setup, node_id=2, beacon_period_us=0)
+    setup.swarm.run(until_us=1_000_000)
+    for seq in range(4):  # listen takes a reply of any seq
+        impostor.send(0, position_reply(0, 123, 456, seq))
+    setup.swarm.run(until_us=round(config.mission.duration_s * 1e6))
+    records = [m for m in setup.station.messages
+               if m.sender == 0 and m.fields["type"] == lib.MSG_TYPE_BAND_RECORD]
+    x_m, y_m = setup.positions[0]
+    assert records and impostor.replies_sent == 0
+    assert all((m.fields["x_mm"], m.fields["y_mm"]) == (round(x_m * 1000), round(y_m * 1000))
+               for m in records)
+    assert setup.robots[0].firmware.comms_report().link.messages_received >= 4

@@ -67,7 +67,11 @@ static void inbox_drain(struct fw_robot *robot, uint64_t now_us)
 			continue; /* the link checked version and type; a body it cannot parse is dropped */
 		}
 		if (parsed.type == MSG_TYPE_TIME_BEACON) {
-			beacon_take(robot, &m, &parsed);
+			/* the swarm's clock is the base station's: a beacon from anyone else (a robot
+			 * gone wrong, a forged packet) is not taken */
+			if (m.sender_id == FW_BASE_STATION_ID) {
+				beacon_take(robot, &m, &parsed);
+			}
 		} else if (robot->mission->on_message != NULL) {
 			robot->mission->on_message(robot, &m, &parsed, now_us);
 		}

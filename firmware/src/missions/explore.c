@@ -198,7 +198,8 @@ static void explore_on_message(struct fw_robot *robot, const struct link_message
 			       const struct msg *m, uint64_t now_us)
 {
 	(void)now_us;
-	if (m->type == MSG_TYPE_POSITION_REPLY && m->u.position_reply.robot_id == robot->cfg.robot_id) {
+	if (m->type == MSG_TYPE_POSITION_REPLY && raw->sender_id == FW_BASE_STATION_ID &&
+	    m->u.position_reply.robot_id == robot->cfg.robot_id) {
 		fix_take(robot, &m->u.position_reply);
 	} else if (m->type == MSG_TYPE_SAMPLE && raw->sender_id != robot->cfg.robot_id &&
 		   raw->sender_id < robot->cfg.swarm_size) {

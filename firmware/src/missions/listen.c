@@ -76,7 +76,8 @@ static void listen_on_message(struct fw_robot *robot, const struct link_message 
 	struct fw_listen *l = &robot->m.listen;
 
 	(void)now_us;
-	if (m->type == MSG_TYPE_POSITION_REPLY && m->u.position_reply.robot_id == robot->cfg.robot_id) {
+	if (m->type == MSG_TYPE_POSITION_REPLY && raw->sender_id == FW_BASE_STATION_ID &&
+	    m->u.position_reply.robot_id == robot->cfg.robot_id) {
 		if (!fw_position_on_plate(&robot->cfg, m->u.position_reply.x_mm, m->u.position_reply.y_mm)) {
 			(void)hal_logf(&robot->hal, HAL_LOG_WARNING, "robot %u: fix (%d, %d) mm off the plate refused",
 				       robot->cfg.robot_id, m->u.position_reply.x_mm, m->u.position_reply.y_mm);
