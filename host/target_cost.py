@@ -376,7 +376,8 @@ class Target:
 
     JOB_SIZE_FIELDS = ("hann_job", "rfft_job", "bands_job", "gp_fit_job", "gp_predict_job",
                        "gp_select_job", "gp_model", "arena", "bands_plan", "mean_job",
-                       "irq_pending", "irq_pending_bits")
+                       "irq_pending", "irq_pending_bits", "devices", "devices_failed",
+                       "devices_fault")
 
     def job_sizes(self) -> dict[str, int]:
         """sizeof of the job structs on the target (bench_job_sizes)."""

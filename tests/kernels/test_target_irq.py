@@ -86,3 +86,54 @@ def test_take_reads_and_clears_with_interrupts_masked_and_restores_primask(targe
     assert all(primask == 1 for _, _, primask in accesses)
     assert bits_word(target, addr) == 0
     assert call(target, "bench_irq_take", addr) == 0  # nothing fired since
+
+
+# ---- the device failure mark (core/devices.c fw_devices_fail) --------------------------------------
+
+@pytest.fixture
+def devices(target):
+    """A zeroed struct fw_devices in the target's SRAM, its `failed` word watched."""
+    target.reset_sram()
+    sizes = target.job_sizes()
+    addr = target.alloc(sizes["devices"])
+    target.write(addr, bytes(sizes["devices"]))
+    failed = addr + sizes["devices_failed"]
+    accesses: list[tuple[bool, int, int]] = []
+    handle = target.watch(failed, 4, lambda write, a, n, value: accesses.append(
+        (write, value, target.register("PRIMASK"))))
+    yield addr, accesses
+    target.unwatch(handle)
+    target.set_register("PRIMASK", 0)
+
+
+def fail(target, devices_addr: int, device: int, status: int) -> None:
+    target.call("bench_device_fail", target.put(tc.pack_words(devices_addr, device,
+                                                              status & 0xFFFFFFFF)))
+
+
+def fault_of(target, devices_addr: int, device: int) -> int:
+    at = devices_addr + target.job_sizes()["devices_fault"] + 4 * device
+    return struct.unpack("<i", target.read(at, 4))[0]
+
+
+@pytest.mark.parametrize("masked_before", [0, 1], ids=["interrupts enabled", "nested"])
+def test_a_device_failure_is_marked_with_interrupts_masked_and_keeps_its_first_status(
+        target, devices, masked_before):
+    # The radio ISR marks the radio failed while a step may be marking the IMU: both are a
+    # read-modify-write of d->failed, each must be whole (core/devices.h).
+    addr, accesses = devices
+    target.set_register("PRIMASK", masked_before)
+    fail(target, addr, lib.FW_DEVICE_IMU, lib.FW_ERR_TIMEOUT)
+    assert target.register("PRIMASK") == masked_before
+    assert [w for w, _, _ in accesses] == [False, True] and accesses[-1][1] == 1 << lib.FW_DEVICE_IMU
+    assert all(primask == 1 for _, _, primask in accesses)
+
+    accesses.clear()
+    fail(target, addr, lib.FW_DEVICE_RADIO, lib.FW_ERR_DEVICE)
+    fail(target, addr, lib.FW_DEVICE_IMU, lib.FW_ERR_NACK)  # already failed: the first stays
+    assert target.register("PRIMASK") == masked_before
+    assert accesses and all(primask == 1 for _, _, primask in accesses)
+    assert accesses[1][1] == (1 << lib.FW_DEVICE_IMU) | (1 << lib.FW_DEVICE_RADIO)
+    assert fault_of(target, addr, lib.FW_DEVICE_IMU) == lib.FW_ERR_TIMEOUT
+    assert fault_of(target, addr, lib.FW_DEVICE_RADIO) == lib.FW_ERR_DEVICE
+    assert fault_of(target, addr, lib.FW_DEVICE_TOF) == lib.FW_OK

@@ -70,12 +70,15 @@ int32_t fw_devices_init(struct fw_devices *d, const struct hal *hal, const struc
 	return rc;
 }
 
-static void device_failed(struct fw_devices *d, uint32_t device, int32_t status)
+void fw_devices_fail(struct fw_devices *d, uint32_t device, int32_t status)
 {
+	uint32_t key = port_irq_save();
+
 	if ((d->failed & (1u << device)) == 0u) {
 		d->failed |= 1u << device;
 		d->fault[device] = status;
 	}
+	port_irq_restore(key);
 }
 
 static bool is_failed(const struct fw_devices *d, uint32_t device)
@@ -106,7 +109,7 @@ static void imu_service(struct fw_devices *d, uint64_t now_us, uint64_t *wake_us
 	if (rc == FW_ERR_BUSY) {
 		*wake_us = earliest(*wake_us, wake);
 	} else if (rc != FW_OK) {
-		device_failed(d, FW_DEVICE_IMU, rc);
+		fw_devices_fail(d, FW_DEVICE_IMU, rc);
 	}
 }
 
@@ -132,13 +135,13 @@ static void tof_service(struct fw_devices *d, uint64_t now_us, uint32_t irq_bits
 	}
 	int32_t rc = tof_array_poll(&d->tof, now_us, &wake);
 	if (rc != FW_OK && rc != FW_ERR_BUSY) {
-		device_failed(d, FW_DEVICE_TOF, rc);
+		fw_devices_fail(d, FW_DEVICE_TOF, rc);
 		d->tof_dead = true; /* no sensor left, or the XSHUT pins cannot be driven */
 		return;
 	}
 	for (uint32_t i = 0; i < TOF_ARRAY_COUNT; i++) {
 		if (d->tof.sensor[i].state == TOF_SENSOR_FAULT) {
-			device_failed(d, FW_DEVICE_TOF, d->tof.sensor[i].fault);
+			fw_devices_fail(d, FW_DEVICE_TOF, d->tof.sensor[i].fault);
 		}
 	}
 	d->tof_wake_us = wake;
@@ -192,7 +195,7 @@ void fw_devices_radio_isr(struct fw_devices *d, uint64_t now_us)
 		ring_push(d, &pkts[i], now_us);
 	}
 	if (rc != FW_OK && rc != FW_ERR_STATE) {
-		device_failed(d, FW_DEVICE_RADIO, rc);
+		fw_devices_fail(d, FW_DEVICE_RADIO, rc);
 	}
 }
 
@@ -233,7 +236,7 @@ static void radio_service(struct fw_devices *d, uint64_t now_us, uint32_t irq_bi
 	}
 	port_irq_restore(key);
 	if (rc != FW_OK) {
-		device_failed(d, FW_DEVICE_RADIO, rc);
+		fw_devices_fail(d, FW_DEVICE_RADIO, rc);
 		return;
 	}
 	*wake_us = earliest(*wake_us, d->radio_wake_us);
@@ -257,7 +260,7 @@ int32_t fw_devices_radio_carrier(struct fw_devices *d, uint64_t now_us, bool *bu
 	int32_t rc = nrf24l01_carrier_get(&d->radio, now_us, busy, ready_us);
 	port_irq_restore(key);
 	if (rc != FW_OK && rc != FW_ERR_BUSY) {
-		device_failed(d, FW_DEVICE_RADIO, rc);
+		fw_devices_fail(d, FW_DEVICE_RADIO, rc);
 	}
 	return rc;
 }
@@ -275,7 +278,7 @@ int32_t fw_devices_radio_send(struct fw_devices *d, uint8_t dest, bool ack, cons
 			 : nrf24l01_send_broadcast(&d->radio, data, len, now_us, &wake);
 	port_irq_restore(key);
 	if (rc != FW_OK) {
-		device_failed(d, FW_DEVICE_RADIO, rc);
+		fw_devices_fail(d, FW_DEVICE_RADIO, rc);
 		return rc;
 	}
 	d->radio_wake_us = earliest(d->radio_wake_us, wake);

@@ -66,6 +66,11 @@ int32_t fw_devices_init(struct fw_devices *d, const struct hal *hal, const struc
 int32_t fw_devices_service(struct fw_devices *d, uint64_t now_us, uint32_t irq_bits,
 			   uint64_t *wake_us);
 
+/* Marks `device` failed with `status`; the first failure's status is the one kept. The mark
+ * is a read-modify-write of d->failed that the radio's interrupt path makes too, so it runs
+ * with interrupts masked (port_irq_save()): a step's mark and an ISR's cannot lose each other. */
+void fw_devices_fail(struct fw_devices *d, uint32_t device, int32_t status);
+
 /* The interrupt path of the radio line: RX FIFO into the ring. */
 void fw_devices_radio_isr(struct fw_devices *d, uint64_t now_us);
 

@@ -23,6 +23,9 @@ void bench_job_sizes(struct bench_job_sizes *a)
 	a->mean_job = sizeof(struct dsp_mean_job);
 	a->irq_pending = sizeof(struct fw_irq_pending);
 	a->irq_pending_bits = offsetof(struct fw_irq_pending, bits);
+	a->devices = sizeof(struct fw_devices);
+	a->devices_failed = offsetof(struct fw_devices, failed);
+	a->devices_fault = offsetof(struct fw_devices, fault);
 }
 
 /* A step entry per job: a fresh budget of limit_cycles, one step, what it charged. */
@@ -145,6 +148,11 @@ void bench_irq_set(struct bench_irq_args *a)
 void bench_irq_take(struct bench_irq_args *a)
 {
 	a->bits = fw_irq_pending_take(a->pending);
+}
+
+void bench_device_fail(struct bench_device_fail_args *a)
+{
+	fw_devices_fail(a->devices, a->device, a->status);
 }
 
 void bench_mean(struct bench_mean_args *a)

@@ -15,6 +15,7 @@
 
 #include <stdint.h>
 
+#include "core/devices.h"
 #include "core/irq.h"
 #include "swarmfw/arena.h"
 #include "swarmfw/bands.h"
@@ -115,6 +116,9 @@ struct bench_job_sizes {
 	uint32_t mean_job;
 	uint32_t irq_pending;      /* struct fw_irq_pending (core/irq.h) */
 	uint32_t irq_pending_bits; /* offsetof(struct fw_irq_pending, bits) */
+	uint32_t devices;          /* struct fw_devices (core/devices.h) */
+	uint32_t devices_failed;   /* offsetof(struct fw_devices, failed) */
+	uint32_t devices_fault;    /* offsetof(struct fw_devices, fault) */
 };
 
 /* One step of any job: dsp_hann_job_step, ... with a budget of limit_cycles. */
@@ -244,6 +248,13 @@ struct bench_irq_args {
 	uint32_t bits; /* out (take) */
 };
 
+/* fw_devices_fail(devices, device, status) (core/devices.c): the failure mark. */
+struct bench_device_fail_args {
+	struct fw_devices *devices;
+	uint32_t device;
+	int32_t status;
+};
+
 /* The status of gp_fit_job_finish / gp_predict_job_finish. */
 struct bench_status_args {
 	void *job;
@@ -275,6 +286,7 @@ void bench_gp_select_finish(struct bench_gp_select_finish_args *a);
 
 void bench_irq_set(struct bench_irq_args *a);
 void bench_irq_take(struct bench_irq_args *a);
+void bench_device_fail(struct bench_device_fail_args *a);
 
 /* ---- one-shot functions ------------------------------------------------------------------- */
 void bench_mean(struct bench_mean_args *a);
