@@ -1,6 +1,7 @@
 /* The robot's devices (see core/devices.h). */
 #include "core/devices.h"
 
+#include <stdatomic.h>
 #include <stddef.h>
 
 #include "port.h"
@@ -167,6 +168,9 @@ static void ring_push(struct fw_devices *d, const struct nrf24l01_packet *pkt, u
 	}
 	r->pkt[r->head].pkt = *pkt;
 	r->pkt[r->head].rx_us = rx_us;
+	/* the slot is written before the head says it is there (a compiler fence: one core, and
+	 * the consumer only runs between interrupts) */
+	atomic_signal_fence(memory_order_release);
 	r->head = next;
 }
 
@@ -174,11 +178,17 @@ bool fw_devices_packet_take(struct fw_devices *d, struct fw_rx_packet *out)
 {
 	struct fw_packet_ring *r = &d->rx;
 
-	if (r->tail == r->head) {
+	uint8_t tail = r->tail;
+
+	if (tail == r->head) {
 		return false;
 	}
-	*out = r->pkt[r->tail];
-	r->tail = (uint8_t)((r->tail + 1u) % FW_RADIO_RING_PACKETS);
+	atomic_signal_fence(memory_order_acquire); /* the slot is read after the head that shows it */
+	*out = r->pkt[tail];
+	/* ...and read out before the tail gives it back to the ISR, which may fill it at once: the
+	 * copy must not be moved after the store (volatile orders only the volatile accesses) */
+	atomic_signal_fence(memory_order_release);
+	r->tail = (uint8_t)((tail + 1u) % FW_RADIO_RING_PACKETS);
 	return true;
 }
 
