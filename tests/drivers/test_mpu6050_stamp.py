@@ -123,6 +123,59 @@ def test_a_poll_on_a_sample_instant_waits_half_a_period_then_resolves():
     assert rig.dev.rec.first_sample_us == first_fifo_sample_us(rig, at) == t
 
 
+def test_a_first_count_read_that_comes_late_falls_back_to_the_estimate_at_once():
+    # 40 periods after the edge the guard (4 us + 1/64 of 120 ms = 1879 us) is more than half
+    # the 3 ms period: every bracket then holds a sample instant, a read half a period later
+    # cannot do better. mpu6050.h: sample 0 is estimated (start + period / 2), logged, and the
+    # rest of the record is read at the FIFO's pace, not every half period.
+    rig = booted()
+    at = 3_000_250
+    n = 600
+    start(rig, n, at)
+    t = edge_us(rig)
+    lib.mpu6050_irq(rig.dev, t)
+    late = t + 40 * 3000 + 700  # off the grid: only the guard makes it undecidable
+    assert 2 * lib.mpu6050_stamp_guard_us(late - t) >= 3000
+    assert poll(rig, late) == lib.FW_ERR_BUSY
+    assert rig.dev.rec.stamp == lib.MPU6050_STAMP_ESTIMATED
+    assert rig.dev.rec.first_sample_us == at + 3000 // 2
+    assert any("DATA_RDY edge not placed after 1 count reads, first sample estimated" in text
+               for text in rig.log_text())
+    polls = 0
+    rc = lib.FW_ERR_BUSY
+    while rc == lib.FW_ERR_BUSY:
+        rc = poll(rig, rig.next[0])
+        polls += 1
+    assert rc == lib.FW_OK and rig.dev.rec.stamp == lib.MPU6050_STAMP_ESTIMATED
+    # what the FIFO asks for: one burst per 12 frames, a count read per 85: no half-period polls
+    left = n - 40
+    assert polls <= -(-left // lib.MPU6050_FIFO_CHUNK_FRAMES) + left // 85 + 3
+    assert polls < (n * 3000 - (late - at)) // 1500 // 2
+
+
+def test_count_reads_that_keep_straddling_a_sample_end_in_the_estimate():
+    # A poller that comes back on the sample grid every time (a caller that ignores the
+    # wake-up it was given): after MPU6050_STAMP_BUSY_MAX straddling reads, the estimate.
+    rig = booted()
+    at = 4_000_100
+    start(rig, 300, at)
+    t = edge_us(rig)
+    lib.mpu6050_irq(rig.dev, t)
+    for k in range(1, lib.MPU6050_STAMP_BUSY_MAX + 1):
+        assert poll(rig, t + 2 * k * 3000) == lib.FW_ERR_BUSY
+        expected = lib.MPU6050_STAMP_ESTIMATED if k == lib.MPU6050_STAMP_BUSY_MAX \
+            else lib.MPU6050_STAMP_RESOLVING
+        assert rig.dev.rec.stamp == expected, k
+    assert rig.dev.rec.first_sample_us == at + 1500
+    assert any(f"after {lib.MPU6050_STAMP_BUSY_MAX} count reads" in text for text in rig.log_text())
+    assert finish(rig) == lib.FW_OK and rig.dev.rec.stamp == lib.MPU6050_STAMP_ESTIMATED
+
+
+def test_the_stamp_guard_is_the_documented_formula():
+    for elapsed in (0, 63, 64, 120_000, 10**9):
+        assert lib.mpu6050_stamp_guard_us(elapsed) == lib.MPU6050_STAMP_GUARD_US + (elapsed >> 6)
+
+
 def test_stale_edges_from_before_the_record_are_ignored():
     rig = booted()
     at = 3_000_000

@@ -35,8 +35,9 @@
  * start (a sample between the INT_STATUS clear and the FIFO enable, or between the FIFO
  * enable and the interrupt enable) is still placed right. rec.first_sample_us is then the
  * edge's time plus or minus whole periods, on the caller's clock (rec.stamp EXACT). Without
- * an interrupt line, or if no edge was handed over before the record is full, it is
- * start_us + period / 2, within half a period (rec.stamp ESTIMATED). An overflow restart
+ * an interrupt line, if no edge was handed over before the record is full, or if the count
+ * reads cannot place the edge (MPU6050_STAMP_BUSY_MAX), it is start_us + period / 2, within
+ * half a period (rec.stamp ESTIMATED). An overflow restart
  * arms DATA_RDY again for the restarted record.
  *
  * Sample rate. [RM 4.2]: Sample Rate = Gyroscope Output Rate / (1 + SMPLRT_DIV), with the gyro
@@ -113,6 +114,10 @@
 #define MPU6050_RECORD_MARGIN_MS 100
 #define MPU6050_STAMP_GUARD_US 4
 #define MPU6050_STAMP_GUARD_SHIFT 6
+/* A count read that straddled a sample is tried again half a period later, at most this many
+ * times; and not at all once the guard is half a period or more (a first read that came late:
+ * the bracket then always holds a sample instant). Sample 0 is then estimated (logged). */
+#define MPU6050_STAMP_BUSY_MAX 4
 
 /* ACCEL_CONFIG AFS_SEL: full scale and sensitivity [PS 6.2]. */
 enum mpu6050_accel_range {
@@ -200,6 +205,7 @@ struct mpu6050_record {
 	uint32_t stamp;      /* enum mpu6050_stamp */
 	int16_t last;        /* last stored sample (stuck check) */
 	uint16_t run;        /* identical samples in a row (stuck check) */
+	uint8_t stamp_busy;  /* count reads that straddled a sample (MPU6050_STAMP_BUSY_MAX) */
 };
 
 struct mpu6050_dev {
@@ -263,6 +269,10 @@ int32_t mpu6050_record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *
  * FW_ERR_INVALID_ARG for a NULL `dev`, else FW_OK (whether the edge was used or not).
  */
 int32_t mpu6050_irq(struct mpu6050_dev *dev, uint64_t irq_us);
+
+/* Pure: how far (us) a FIFO count read may lie outside its clock bracket, `elapsed_us`
+ * after the edge: MPU6050_STAMP_GUARD_US + elapsed_us / 2^MPU6050_STAMP_GUARD_SHIFT. */
+uint64_t mpu6050_stamp_guard_us(uint64_t elapsed_us);
 
 /*
  * Pure: sample 0's time from a DATA_RDY edge. The edge at `irq_us` is a sample instant; the

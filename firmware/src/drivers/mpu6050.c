@@ -354,6 +354,7 @@ static void stamp_estimate(struct mpu6050_dev *dev)
 static int32_t stamp_arm(struct mpu6050_dev *dev, uint64_t now_us)
 {
 	dev->rec.start_us = now_us;
+	dev->rec.stamp_busy = 0u;
 	if (!dev->irq_line_ok) {
 		stamp_estimate(dev);
 		return FW_OK;
@@ -383,6 +384,20 @@ static void stamp_resolve(struct mpu6050_dev *dev, uint64_t now_us, uint32_t fra
 	int32_t rc = mpu6050_first_sample_resolve(rec->irq_us, before_us, after_us,
 						  rec->filled + frames, dev->rate.period_us,
 						  &rec->first_sample_us);
+	if (rc == FW_ERR_BUSY) {
+		rec->stamp_busy++;
+		/* once the guard spans half a period every bracket holds a sample instant: trying
+		 * again only costs a poll every half period for the rest of the record */
+		bool hopeless = 2u * mpu6050_stamp_guard_us(after_us - rec->irq_us) >= dev->rate.period_us;
+		if (hopeless || rec->stamp_busy >= MPU6050_STAMP_BUSY_MAX) {
+			(void)hal_logf(dev->hal, HAL_LOG_WARNING,
+				       "mpu6050[%u]@0x%02x: DATA_RDY edge not placed after %u count reads, first sample estimated",
+				       (uint32_t)dev->cfg.instance, (uint32_t)dev->cfg.addr7,
+				       (uint32_t)rec->stamp_busy);
+			stamp_estimate(dev);
+			return;
+		}
+	}
 	if (rc == FW_OK) {
 		rec->stamp = MPU6050_STAMP_EXACT;
 	} else if (rc == FW_ERR_BUSY) {

@@ -24,13 +24,18 @@ int32_t mpu6050_irq(struct mpu6050_dev *dev, uint64_t irq_us)
 	return FW_OK;
 }
 
+uint64_t mpu6050_stamp_guard_us(uint64_t elapsed_us)
+{
+	return MPU6050_STAMP_GUARD_US + (elapsed_us >> MPU6050_STAMP_GUARD_SHIFT);
+}
+
 int32_t mpu6050_first_sample_resolve(uint64_t irq_us, uint64_t before_us, uint64_t after_us,
 				     uint32_t total, uint32_t period_us, uint64_t *first_us)
 {
 	if (first_us == NULL || period_us == 0u || before_us < irq_us || after_us < before_us) {
 		return FW_ERR_INVALID_ARG;
 	}
-	uint64_t guard = MPU6050_STAMP_GUARD_US + ((after_us - irq_us) >> MPU6050_STAMP_GUARD_SHIFT);
+	uint64_t guard = mpu6050_stamp_guard_us(after_us - irq_us);
 	uint64_t early = before_us - irq_us; /* the read's earliest possible instant, since the edge */
 	early = early > guard ? early - guard : 0u;
 	uint64_t late = after_us - irq_us + guard;
