@@ -106,6 +106,11 @@ static void transmit_next(struct fw_robot *robot, uint64_t now_us, uint64_t *wak
 		return;
 	}
 	int32_t rc = link_packet_due(&c->link, now_us, &wake);
+	if (rc != FW_OK) {
+		/* nothing due now (a floor, a backoff, a NACK postponed): the listen drawn for it is
+		 * not this one's to use; the packet due next listens anew */
+		c->look_us = FW_WAKE_NEVER;
+	}
 	if (rc == FW_OK && c->listen_first) {
 		if (c->look_us == FW_WAKE_NEVER) {
 			c->look_us = now_us + listen_random(c, FW_LBT_LISTEN_US + 1u);
