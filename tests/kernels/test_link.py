@@ -613,11 +613,14 @@ def test_garbage_duplicates_and_reordering_never_corrupt_what_arrives(data):
         chunk += [f for f in sent if rng.random() < 0.05]  # late copies of earlier messages
         stream += [chunk[i] for i in rng.permutation(len(chunk))]
         sent += frags
+    forged = False  # a header bit flip: a valid fragment of another message id or index
     for _ in range(data.draw(st.integers(0, 40))):
         kind = rng.integers(3)
         if kind == 0:
             bad = bytearray(sent[int(rng.integers(len(sent)))])
-            bad[int(rng.integers(len(bad)))] ^= 1 << int(rng.integers(8))
+            at = int(rng.integers(len(bad)))
+            bad[at] ^= 1 << int(rng.integers(8))
+            forged = forged or at < lib.FRAG_HEADER_BYTES
             junk = bytes(bad)
         elif kind == 1:
             p = sent[int(rng.integers(len(sent)))]
@@ -636,6 +639,6 @@ def test_garbage_duplicates_and_reordering_never_corrupt_what_arrives(data):
     # A bit flip in a header can forge a fragment that disagrees with a slot, or a new
     # message id: it may cost that message, but nothing else. Without garbage, every
     # message whose fragments all arrived is delivered.
-    if b.stats().frag.malformed == 0 and b.stats().packets_foreign == 0 and \
+    if not forged and b.stats().frag.malformed == 0 and b.stats().packets_foreign == 0 and \
             b.stats().frag.crc_failures == 0:
         assert set(whole) <= set(got)
