@@ -35,10 +35,12 @@ def test_wakeups_late_by_less_than_half_the_fifo_lose_nothing():
 
 
 def test_an_overflow_restarts_the_record_which_then_is_whole():
-    # Up to 450 ms late, seed 0: twice. (The radio asks for a step every 100 ms; a late poll
+    # Up to 450 ms late, seed 4: twice. (The radio asks for a step every 100 ms; a late poll
     # reads the whole FIFO at once; what overflows is a count read more than 510 ms after
-    # the one before.)
-    result = _record(jitter_us=450_000, seed=0, record_ms=1500)
+    # the one before. Seed 0 was the case before a late first count read gave up placing
+    # sample 0 at once: the re-polls every half period it used to make kept the FIFO short
+    # there; without them that run overflows a fifth time and faults, as a loop this late may.)
+    result = _record(jitter_us=450_000, seed=4, record_ms=1500)
     (r,), (trace,) = result.robot_results, result.traces
     assert r["record_restarts"] == 2 and result.robot_reports[0]["state"] == "done"
     # The record kept is whole: every sample, on the sample clock, none repeated.
