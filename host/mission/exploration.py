@@ -17,6 +17,7 @@ exp(-cutoff^2 / 2) = 1.4e-11 of sigma_v^2 and changes no variance by more than t
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -253,10 +254,12 @@ def write_exploration_recording(trace: ExplorationTrace, path: Any, recording_id
     rec = rr.RecordingStream("swarm-emu", recording_id=recording_id)
     rec.save(str(path))
     rec.log("map/plate", rr.LineStrips2D([px([(0, 0), (lx, 0), (lx, ly), (0, ly), (0, 0)])]), static=True)
-    times = [s[0] for s in trace.samples]
-    end_s = max([t for t, _, _ in trace.snapshots] + [0]) / 1e6
+    times = [s[0] for s in trace.samples]  # in the order heard: ascending
+    # The maps reach the last sample heard even when no outline snapshot follows it.
+    end_s = max([t / 1e6 for t, _, _ in trace.snapshots] + times + [0.0])
     for t_s in np.arange(0.0, end_s + RECORDING_VARIANCE_PERIOD_S, RECORDING_VARIANCE_PERIOD_S):
-        xy = np.array([(s[2], s[3]) for s in trace.samples if s[0] <= t_s]).reshape(-1, 2)
+        heard = trace.samples[:bisect.bisect_right(times, t_s)]
+        xy = np.array([(s[2], s[3]) for s in heard]).reshape(-1, 2)
         grid = variance_map(xy, trace.size_m, trace.kernel, spacing)[::-1]  # y up -> image rows down
         rgb = (np.clip(grid / trace.kernel.sigma_v**2, 0.0, 1.0)[..., None] * np.array([255, 200, 60])).astype(np.uint8)
         rec.set_time("sim_time", duration=float(t_s))

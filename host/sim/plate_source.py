@@ -15,7 +15,7 @@ from host.sim.plate import PlateField
 from host.sim.devices.signal_sources import sample_times_s
 
 if TYPE_CHECKING:  # pragma: no cover
-    from host.sim.world import PoseHistory, World
+    from host.sim.world import World
 
 # A driving robot's plate samples are computed in chunks of at most this many samples, so the
 # field is never evaluated at more than a few dozen path points at once.

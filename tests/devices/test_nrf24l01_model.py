@@ -562,6 +562,8 @@ def test_point_to_point_loss_is_seeded_and_near_its_probability():
             medium.transmit(AirFrame.build(channel=2, data_rate_bps=RATE_2MBPS, address=b"\xe7" * 5,
                                            payload=b"x", pid=i & 3, no_ack=True, crc_bytes=1,
                                            start_us=s.now_us), a.chip)
+        # Only b (attach index 1) can lose a frame: the sender never hears its own.
+        assert all(t.lost_to in ([], [medium._index(b.chip)]) for t in medium.frames)
         return [t.lost_to for t in medium.frames], medium.stats
 
     lost1, stats = run(7)

@@ -244,7 +244,7 @@ def test_a_sample_carries_the_largest_bin_magnitude_of_each_band_of_its_record()
 ])
 def test_a_navigation_value_out_of_range_is_refused_by_name(key, value):
     config = Config(firmware=updated(FirmwareConfig(), mission="explore", navigation={key: value}))
-    with pytest.raises(ConfigError, match=rf"firmware\.navigation\.\w+"):
+    with pytest.raises(ConfigError, match=r"firmware\.navigation\.\w+"):
         check_firmware_config(config)
 
 

@@ -554,7 +554,6 @@ class World:
     # -- stepping --------------------------------------------------------------------------------
     def _apply_pending(self, t_us: int) -> None:
         keep = []
-        params = self.params
         changed = False
         for item in self._pending:
             when, robot, motor, duty = item
