@@ -386,6 +386,49 @@ def test_ranging_off_stops_with_st_s_sequence_and_on_starts_back_to_back_again()
     assert rig.reading(1).valid and rig.reading(1).count >= stopped[1] + 8
 
 
+def stop_status_reads(model):
+    """Counts the reads of page 1 0x04 (ST's stop-completed status) that found it still busy,
+    and all of them."""
+    counts = {"busy": 0, "all": 0}
+    original = model._read
+
+    def read(reg, _original=original):
+        value = _original(reg)
+        if model._page == 1 and reg == v.P1_STOP_STATUS:
+            counts["all"] += 1
+            counts["busy"] += value != 0
+        return value
+    model._read = read
+    return counts
+
+
+def test_a_stop_right_after_a_result_waits_for_the_interrupt_of_the_measurement_in_flight():
+    # The stop comes when sensor 1's measurement has just completed, its line fired, its result
+    # unread (the array had not polled yet). The stop first reads that result (the line drops),
+    # then the measurement in flight (a whole budget long) fires the line again: one stop check
+    # per sensor, at that edge, none that finds the chip still busy, and every result read.
+    rig = booted_rig()
+    assert rig.boot() == lib.FW_OK
+    rig.run_until(500_000)
+    counts = [stop_status_reads(m) for m in rig.models]
+    done_us = rig.models[1].next_event_us(rig.clock.now_us)
+    rig.clock.now_us = done_us
+    for model in rig.models:
+        model.update(done_us)  # sensor 1's line fires; nobody polls yet
+    assert rig.irqs[-1] == (done_us, 1)
+    # The MCU's clock and the chip's drift apart: the driver expects this measurement a
+    # little later than it came (here 300 us), so by its grid alone it would still be in flight.
+    rig.arr.sensor[1].due_us = done_us + 300
+    assert lib.tof_array_ranging_set(rig.arr, False) == lib.FW_OK
+    polls = rig.polls
+    assert rig.run_until(done_us + 450_000) == lib.FW_OK
+    assert all(rig.arr.sensor[i].state == lib.TOF_SENSOR_IDLE for i in range(3))
+    assert not any(m.ranging for m in rig.models)
+    assert [c["busy"] for c in counts] == [0, 0, 0] and [c["all"] for c in counts] == [1, 1, 1]
+    assert [rig.reading(i).count for i in range(3)] == [m.measurements for m in rig.models]
+    assert rig.polls - polls <= 12  # three stops, three stop checks, the reads: no busy wait
+
+
 def test_ranging_off_before_boot_leaves_the_sensors_initialised_and_idle():
     rig = booted_rig()
     lib.tof_array_ranging_set(rig.arr, False)

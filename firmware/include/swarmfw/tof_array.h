@@ -25,8 +25,9 @@
  *
  * Ranging on and off. tof_array_ranging_set(arr, false) makes the next polls stop each ranging
  * sensor with ST's stop sequence and wait until the measurement in flight has completed (page
- * 1 0x04, ST's VL53L0X_GetStopCompletedStatus; `result_timeout_us` at most, else
- * FW_ERR_TIMEOUT); tof_array_ranging_set(arr, true) starts back-to-back ranging again (ST's
+ * 1 0x04, ST's VL53L0X_GetStopCompletedStatus, read when its GPIO1 line fires, or from
+ * TOF_ARRAY_IRQ_GRACE_US after it is due in steps of TOF_ARRAY_RETRY_US; `result_timeout_us`
+ * at most, else FW_ERR_TIMEOUT); tof_array_ranging_set(arr, true) starts back-to-back ranging again (ST's
  * start sequence). Ranging is on after tof_array_init; a call during boot decides whether the
  * sensors start when their initialisation ends.
  *

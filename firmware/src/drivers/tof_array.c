@@ -359,18 +359,42 @@ static int32_t sensor_ranging_run(struct tof_array *arr, uint32_t index, uint64_
 	return sensor_read(s, now_us);
 }
 
+/* When a stopping sensor is next looked at without its line: its fallback deadline, not
+ * sooner than a retry. */
+static uint64_t stop_wake_us(const struct tof_sensor *s, uint64_t now_us)
+{
+	uint64_t fallback = fallback_us(s);
+	return now_us + TOF_ARRAY_RETRY_US > fallback ? now_us + TOF_ARRAY_RETRY_US : fallback;
+}
+
+/* The line fired since the last result read (or the stop's check). */
+static bool stop_irq_fired(const struct tof_sensor *s)
+{
+	return s->irq_count != s->irq_seen;
+}
+
 static int32_t sensor_stop_begin(struct tof_array *arr, uint32_t index, uint64_t now_us)
 {
 	struct tof_sensor *s = &arr->sensor[index];
+	int32_t rc = FW_OK;
 
-	int32_t rc = vl53l0x_stop(&s->dev);
+	if (stop_irq_fired(s)) {
+		/* A result came just before the stop: read it first. That clears the line, so the
+		 * end of the measurement in flight fires it again, and puts the deadline on that one
+		 * (the chip's clock and ours drift apart: the grid alone may be one measurement off). */
+		s->irq_seen = s->irq_count;
+		rc = sensor_read(s, now_us);
+	}
+	if (rc == FW_OK) {
+		rc = vl53l0x_stop(&s->dev);
+	}
 	if (rc != FW_OK) {
 		return rc;
 	}
 	s->state = TOF_SENSOR_STOPPING;
 	s->last_result_us = now_us; /* the stop's start, for its timeout */
-	/* the measurement in flight ends when it is due: no use asking before */
-	s->wake_us = now_us + TOF_ARRAY_RETRY_US > s->due_us ? now_us + TOF_ARRAY_RETRY_US : s->due_us;
+	/* the measurement in flight ends when it is due (its GPIO1 edge): no use asking before */
+	s->wake_us = stop_wake_us(s, now_us);
 	return FW_OK;
 }
 
@@ -381,9 +405,11 @@ static int32_t sensor_stop_run(struct tof_array *arr, uint32_t index, uint64_t n
 	struct tof_sensor *s = &arr->sensor[index];
 	bool done = false;
 
-	if (now_us < s->wake_us) {
+	bool fired = stop_irq_fired(s);
+	if (now_us < s->wake_us && !fired) {
 		return FW_OK;
 	}
+	s->irq_seen = s->irq_count;
 	int32_t rc = vl53l0x_stop_poll(&s->dev, &done);
 	if (rc != FW_OK) {
 		return rc;
@@ -393,6 +419,13 @@ static int32_t sensor_stop_run(struct tof_array *arr, uint32_t index, uint64_t n
 			(void)hal_logf(arr->hal, HAL_LOG_ERROR, "vl53l0x[%u]@0x%02x: stop not completed in %u us", index,
 				       (uint32_t)s->dev.bus.addr7, arr->cfg.result_timeout_us);
 			return FW_ERR_TIMEOUT;
+		}
+		if (fired) {
+			/* The line was for a result that completed before the stop: read it (the line
+			 * drops) and wait for the edge of the measurement in flight. */
+			rc = sensor_read(s, now_us);
+			s->wake_us = stop_wake_us(s, now_us);
+			return rc;
 		}
 		s->wake_us = now_us + TOF_ARRAY_RETRY_US;
 		return FW_OK;
@@ -414,8 +447,9 @@ static bool heavy_due(const struct tof_array *arr, const struct tof_sensor *s, u
 {
 	switch (s->state) {
 	case TOF_SENSOR_INIT:
-	case TOF_SENSOR_STOPPING:
 		return now_us >= s->wake_us;
+	case TOF_SENSOR_STOPPING:
+		return now_us >= s->wake_us || stop_irq_fired(s);
 	case TOF_SENSOR_RANGING:
 		return arr->ranging_on == 0u;
 	case TOF_SENSOR_IDLE:
