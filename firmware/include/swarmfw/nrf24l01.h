@@ -80,7 +80,8 @@ struct nrf24l01_config {
 	uint16_t retry_delay_us;   /* ARD, 250..4000 in steps of 250 (500) */
 	uint32_t startup_us;       /* power-up wait, >= 150 (NRF24L01_STARTUP_CRYSTAL_US) */
 	uint32_t check_period_us;  /* CONFIG re-read period while listening, to detect a
-				    * brown-out; 0: only before each send (100000) */
+				    * brown-out; 0: only before each send (1000000: a step of
+				    * its own each time on an otherwise idle robot) */
 };
 
 /* One received packet. */

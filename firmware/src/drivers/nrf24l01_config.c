@@ -29,7 +29,7 @@ void nrf24l01_config_default(struct nrf24l01_config *cfg)
 		.address_base = {0xA5u, 0x3Cu, 0x96u, 0x5Au},
 		.retry_delay_us = 500u,
 		.startup_us = NRF24L01_STARTUP_CRYSTAL_US,
-		.check_period_us = 100000u,
+		.check_period_us = 1000000u,
 	};
 }
 
