@@ -496,6 +496,42 @@ def test_the_source_is_called_once_per_data_read_for_exactly_the_samples_due():
     assert len(src.rate_calls) == 2
 
 
+def test_a_fifo_drained_in_bursts_synthesises_the_head_once_and_gives_the_same_bytes():
+    # The driver's drain: the count at half full, then 72-byte bursts back to back (2 ms
+    # apart). The backlog was synthesised with the count's first burst: the later bursts find
+    # their bytes there and leave the new samples for the next block.
+    # The reference reads the sample registers before each burst: that synthesises every
+    # sample counted, as every FIFO read did before.
+    lazy, eager = CallCountingSource(normal_sine_source(17.0, 1.0)), CallCountingSource(normal_sine_source(17.0, 1.0))
+    _, a = make(source=lazy, config=m.Mpu6050Config(), seed=4)
+    _, b = make(source=eager, config=m.Mpu6050Config(), seed=4)
+    wake(a, dlpf=1, div=1)  # 500 Hz
+    wake(b, dlpf=1, div=1)
+    got, want, t = [], [], 170_000
+    for _ in range(3):
+        count = a.read16(m.FIFO_COUNTH, t)
+        assert b.read16(m.FIFO_COUNTH, t) == count
+        while count >= 72:
+            got.append(a.read(m.FIFO_R_W, 72, t))
+            b.read(m.ACCEL_XOUT_H, 6, t)
+            want.append(b.read(m.FIFO_R_W, 72, t))
+            count -= 72
+            t += 2_000
+        t += 150_000
+    assert len(got) >= 20 and b"".join(got) == b"".join(want)
+    assert len(lazy.accel_calls) <= 3 < len(got) <= len(eager.accel_calls)  # one block per count
+    # An overflow among the samples not synthesised yet: the head is no longer what was
+    # synthesised, so the next burst synthesises again and returns the survivors.
+    _, c = make(source=normal_sine_source(17.0, 1.0), config=QUIET)
+    _, d = make(source=normal_sine_source(17.0, 1.0), config=QUIET)
+    wake(c, dlpf=7, div=7)  # 1 kHz, 6-byte frames: 170 fit
+    wake(d, dlpf=7, div=7)
+    c.read16(m.FIFO_COUNTH, 100_000)
+    head = c.read(m.FIFO_R_W, 72, 100_000)  # samples 1..12 synthesised with the other 88
+    assert head == d.read(m.FIFO_R_W, 72, 100_000)
+    assert c.read(m.FIFO_R_W, 72, 300_000) == d.read(m.FIFO_R_W, 72, 300_000)  # overflowed by then
+
+
 # ---- faults -------------------------------------------------------------------------------------
 
 def test_injected_faults_show_on_the_bus():

@@ -259,7 +259,7 @@ class Mpu6050:
     def i2c_read(self, length: int, now_us: int) -> bytes:
         self._begin_transaction("read", now_us)
         start = self._pointer
-        if self._touches_data(start, length):
+        if self._touches_data(start, length) and not self._fifo_head_ready(start, length, now_us):
             # [RM] 4.17: the user-facing registers copy the internal ones while the serial
             # interface is idle, so one burst read sees one sampling instant.
             self._materialize(now_us)
@@ -285,6 +285,18 @@ class Mpu6050:
         self.faults.on_transaction(f"mpu6050@{self.config.address:#04x} {what}")
         if now_us < self._busy_until_us:
             raise I2cNack(f"mpu6050@{self.config.address:#04x}: busy with DEVICE_RESET")
+
+    def _fifo_head_ready(self, start: int, length: int, now_us: int) -> bool:
+        """Whether a FIFO read of ``length`` bytes finds them synthesised already, with nothing
+        lost since (no overflow among the samples counted but not synthesised yet): then the
+        newer samples wait for a later read, which synthesises them in one block (a FIFO
+        drained in bursts would otherwise run the streams for a sample or two per burst)."""
+        if start != FIFO_R_W or len(self._fifo) < length:
+            return False
+        self._advance_events(now_us)
+        pending = self._j_events - self._j_done
+        return pending == 0 or (self._fifo_active() and len(self._fifo) + pending * len(self._frame_layout())
+                                == self._fifo_count)
 
     @staticmethod
     def _touches_data(start: int, length: int) -> bool:
