@@ -98,9 +98,11 @@ class PathCoefficients:
             fresh = self.field.acceleration_coefficients(np.concatenate([p for _, p in missing]))
             for k, (key, _) in enumerate(missing):
                 self._rows[key] = fresh[k * n:(k + 1) * n]
-            while len(self._rows) > self.keep:
-                del self._rows[next(iter(self._rows))]
-        return np.stack([self._rows[key][robot] for key in keys])
+        out = np.stack([self._rows[key][robot] for key in keys])
+        # Trimmed after the lookup: an entry kept from before may be among the oldest.
+        while len(self._rows) > self.keep:
+            del self._rows[next(iter(self._rows))]
+        return out
 
 
 class RobotSource:

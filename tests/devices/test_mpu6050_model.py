@@ -532,6 +532,29 @@ def test_a_fifo_drained_in_bursts_synthesises_the_head_once_and_gives_the_same_b
     assert c.read(m.FIFO_R_W, 72, 300_000) == d.read(m.FIFO_R_W, 72, 300_000)  # overflowed by then
 
 
+def test_an_accelerometer_nobody_reads_runs_late_in_blocks_and_reads_the_same():
+    # The gyro stream of a navigating robot: only GYRO_ZOUT in the FIFO, read every 100 ms.
+    # The accelerometer stream then runs at the catch-up period, not at every read; when its
+    # registers are read they hold what an eager model (reading them every time) holds.
+    lazy, eager = CallCountingSource(normal_sine_source(17.0, 1.0)), CallCountingSource(normal_sine_source(17.0, 1.0))
+    _, a = make(source=lazy, config=m.Mpu6050Config(), seed=9)
+    _, b = make(source=eager, config=m.Mpu6050Config(), seed=9)
+    wake(a, dlpf=1, div=0, fifo_en=m.FIFOEN_ZG)
+    wake(b, dlpf=1, div=0, fifo_en=m.FIFOEN_ZG)
+    for t in range(100_000, 12_000_001, 100_000):
+        assert a.read(m.FIFO_R_W, a.read16(m.FIFO_COUNTH, t), t) == b.read(m.FIFO_R_W, b.read16(m.FIFO_COUNTH, t), t)
+        b.read(m.ACCEL_XOUT_H, 6, t)
+    assert len(lazy.rate_calls) == len(eager.rate_calls) == 120
+    assert len(lazy.accel_calls) == 12_000_000 // m.ACCEL_CATCH_UP_US and len(eager.accel_calls) == 120
+    t = 12_000_000
+    assert a.read(m.ACCEL_XOUT_H, 14, t) == b.read(m.ACCEL_XOUT_H, 14, t)  # no new sample: refreshed
+    t = 12_050_000
+    assert a.read(m.ACCEL_XOUT_H, 14, t) == b.read(m.ACCEL_XOUT_H, 14, t)
+    wake(a, t=t, dlpf=1, div=0)  # a record: accelerometer frames in the FIFO
+    wake(b, t=t, dlpf=1, div=0)
+    assert np.array_equal(fifo_frames(a, t + 100_000), fifo_frames(b, t + 100_000))
+
+
 # ---- faults -------------------------------------------------------------------------------------
 
 def test_injected_faults_show_on_the_bus():

@@ -106,6 +106,11 @@ FS_SEL_SHIFT = 3
 FIFO_BYTES = 1024  # [PS] 7.17
 INT_PULSE_US = 50  # [RM] 4.15 LATCH_INT_EN = 0
 ACCEL_OUTPUT_PERIOD_US = 1_000_000 // ACCEL_OUTPUT_RATE_HZ  # [RM] 4.2: 1 kHz accelerometer output
+# Synthesis only: the accelerometer stream of a chip whose accelerometer data nobody reads
+# (the FIFO holds only gyro data) runs at the next read that needs it, or at the first read
+# once it lags this far (its source, e.g. the pose history, keeps a minute at least).
+ACCEL_CATCH_UP_US = 5_000_000
+ACCEL_LAST = ACCEL_XOUT_H + 5  # ACCEL_ZOUT_L
 STANDARD_GRAVITY_M_S2 = 9.80665
 ACCEL_LSB_PER_G = (16384, 8192, 4096, 2048)  # [PS] 6.2, AFS_SEL 0..3
 GYRO_LSB_PER_DPS = (131.0, 65.5, 32.8, 16.4)  # [PS] 6.1, FS_SEL 0..3
@@ -237,6 +242,7 @@ class Mpu6050:
         self._pulse_end_us: int | None = None
         self._accel: SampleStream | None = None
         self._gyro: SampleStream | None = None
+        self._accel_stale = False  # _out's accelerometer bytes are not sample j_done's
         self._drive_pin()
 
     # ---- I2C device protocol -----------------------------------------------------------------
@@ -262,7 +268,7 @@ class Mpu6050:
         if self._touches_data(start, length) and not self._fifo_head_ready(start, length, now_us):
             # [RM] 4.17: the user-facing registers copy the internal ones while the serial
             # interface is idle, so one burst read sees one sampling instant.
-            self._materialize(now_us)
+            self._materialize(now_us, accel=self._read_needs_accel(start, length))
         else:
             self._advance_events(now_us)
         if start == FIFO_R_W:
@@ -297,6 +303,13 @@ class Mpu6050:
         pending = self._j_events - self._j_done
         return pending == 0 or (self._fifo_active() and len(self._fifo) + pending * len(self._frame_layout())
                                 == self._fifo_count)
+
+    def _read_needs_accel(self, start: int, length: int) -> bool:
+        """Whether a data read sees accelerometer data (FIFO frames with them, the
+        accelerometer registers, or a stuck sensor's frozen image)."""
+        if self.faults.stuck or self.regs[FIFO_EN] & FIFOEN_ACCEL:
+            return True
+        return start != FIFO_R_W and start <= ACCEL_LAST and start + length - 1 >= ACCEL_XOUT_H
 
     @staticmethod
     def _touches_data(start: int, length: int) -> bool:
@@ -492,17 +505,27 @@ class Mpu6050:
             self._last_event_us = event_us
         self._j_events = j_now
 
-    def _materialize(self, now_us: int) -> None:
-        """Synthesise the data of all samples counted so far (registers and FIFO bytes)."""
+    def _materialize(self, now_us: int, accel: bool = True) -> None:
+        """Synthesise the data of all samples counted so far (registers and FIFO bytes).
+
+        ``accel`` False: the read sees no accelerometer data; its stream waits (the same
+        values later, in one longer block), unless it lags by ACCEL_CATCH_UP_US.
+        """
         self._advance_events(now_us)
         first, last = self._j_done + 1, self._j_events
         if last < first:
+            if accel and self._accel_stale:
+                self._refresh_accel()
             return
+        if not accel and self._accel is not None:
+            behind_us = now_us - (self._accel.origin_us + self._accel.done * self._accel.period_us)
+            accel = behind_us >= ACCEL_CATCH_UP_US
         layout = self._frame_layout() if self._fifo_active() else []
         keep_fifo = min(last - first + 1, FIFO_BYTES // len(layout) + 2) if layout else 0
         keep = max(1, keep_fifo)
         js = np.arange(last - keep + 1, last + 1, dtype=np.int64)
-        images = self._synthesise(js)
+        images = self._synthesise(js, accel)
+        self._accel_stale = not accel
         self._out[:] = images[-1].tobytes()
         if layout:
             if self.fifo_accel_log is not None:
@@ -514,8 +537,23 @@ class Mpu6050:
             self._fifo = bytearray(real[len(real) - self._fifo_count:]) if self._fifo_count else bytearray()
         self._j_done = last
 
-    def _synthesise(self, js: np.ndarray) -> np.ndarray:
-        """(len(js), 14) uint8 sensor images of samples ``js`` (the last ones counted)."""
+    def _accel_raw(self, times: np.ndarray) -> np.ndarray:
+        """(n, 3) int16 accelerometer outputs at sample ``times`` (the stream runs up to them)."""
+        accel_range = (self.regs[ACCEL_CONFIG] >> FS_SEL_SHIFT) & 3
+        a = self._accel.values_at(self._accel.index_at(times))
+        return quantise(a * ACCEL_LSB_PER_G[accel_range])
+
+    def _refresh_accel(self) -> None:
+        """Put sample j_done's accelerometer data into the registers (they were skipped)."""
+        if self._accel is None:
+            raise RuntimeError("mpu6050 model: samples counted before the streams started")
+        raw = self._accel_raw(np.array([self._sample_time(self._j_done)], dtype=np.int64))
+        self._out[0:6] = raw.astype(">i2").tobytes()
+        self._accel_stale = False
+
+    def _synthesise(self, js: np.ndarray, accel: bool = True) -> np.ndarray:
+        """(len(js), 14) uint8 sensor images of samples ``js`` (the last ones counted);
+        ``accel`` False leaves the accelerometer's bytes as they were."""
         if self._accel is None or self._gyro is None:
             raise RuntimeError("mpu6050 model: samples counted before the streams started")
         times = self._t_s0 + js * self._period_us
@@ -525,11 +563,12 @@ class Mpu6050:
             frozen = np.frombuffer(bytes(self._out), dtype=">i2").astype(np.int16)
             raw[:] = frozen[None, :]
         else:
-            accel_range = (self.regs[ACCEL_CONFIG] >> FS_SEL_SHIFT) & 3
             gyro_range = (self.regs[GYRO_CONFIG] >> FS_SEL_SHIFT) & 3
             # The streams run over every one of their samples up to the last one needed.
-            a = self._accel.values_at(self._accel.index_at(times))
-            raw[:, 0:3] = quantise(a * ACCEL_LSB_PER_G[accel_range])
+            if accel:
+                raw[:, 0:3] = self._accel_raw(times)
+            else:
+                raw[:, 0:3] = np.frombuffer(bytes(self._out[0:6]), dtype=">i2")[None, :]
             if self._temp_enabled():
                 t_raw = round((self.config.temperature_c - TEMP_OFFSET_C) * TEMP_LSB_PER_C)
                 raw[:, 3] = np.int16(max(-32768, min(32767, t_raw)))
