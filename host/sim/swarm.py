@@ -101,6 +101,7 @@ class SimRobot:
         self._jitter = np.random.default_rng([timing.jitter_seed, 0x717]) if timing.wake_jitter_us else None
         self._wake: Event | None = None
         self._device_events: list[Event | None] = [None] * len(hardware.timed_devices)
+        self._device_updates = [self._device_update(i) for i in range(len(hardware.timed_devices))]
         self._on_stop = on_stop
         for line in hardware.irq_lines:
             line.on_event = self._irq_event
@@ -123,22 +124,31 @@ class SimRobot:
         self._wake = self.scheduler.at(max(time_us, self.busy_until_us, self.scheduler.now_us),
                                        self._step, PRIORITY_FIRMWARE)
 
-    def _schedule_device(self, index: int) -> None:
-        pending = self._device_events[index]
-        if pending is not None:
-            pending.cancel()
+    def _device_update(self, index: int) -> Callable[[], None]:
         device = self.hardware.timed_devices[index]
-        now = self.scheduler.now_us
-        due = device.next_event_us(now)
-        if due is None or self.stopped:
-            self._device_events[index] = None
-            return
 
         def update() -> None:
+            self._device_events[index] = None  # this event has run
             device.update(self.scheduler.now_us)
             self._schedule_device(index)
 
-        self._device_events[index] = self.scheduler.at(max(due, now), update, PRIORITY_DEVICE)
+        return update
+
+    def _schedule_device(self, index: int) -> None:
+        pending = self._device_events[index]
+        now = self.scheduler.now_us
+        due = self.hardware.timed_devices[index].next_event_us(now)
+        if due is None or self.stopped:
+            if pending is not None:
+                pending.cancel()
+                self._device_events[index] = None
+            return
+        due = max(due, now)
+        if pending is not None:
+            if pending.time_us == due:
+                return  # already asked for then (most steps change no device's next event)
+            pending.cancel()
+        self._device_events[index] = self.scheduler.at(due, self._device_updates[index], PRIORITY_DEVICE)
 
     # -- firmware calls -----------------------------------------------------------------------
     def _step(self) -> None:
