@@ -21,21 +21,26 @@ from host import target_cost as tc
 from host.binding import lib
 
 
-@pytest.fixture
-def pending(target):
-    """A zeroed struct fw_irq_pending in the target's SRAM, its bits word watched:
-    (address, accesses), each access (is_write, value stored, PRIMASK at the access)."""
+def watched(target, struct_size: str, word_offset: str):
+    """A zeroed struct (its size the bench_job_sizes field `struct_size`) in the target's SRAM,
+    its 32-bit word at `word_offset` watched: yields (address, accesses), each access
+    (is_write, value stored, PRIMASK at the access)."""
     target.reset_sram()
     sizes = target.job_sizes()
-    addr = target.alloc(sizes["irq_pending"])
-    target.write(addr, bytes(sizes["irq_pending"]))
-    bits = addr + sizes["irq_pending_bits"]
+    addr = target.alloc(sizes[struct_size])
+    target.write(addr, bytes(sizes[struct_size]))
     accesses: list[tuple[bool, int, int]] = []
-    handle = target.watch(bits, 4, lambda write, a, n, value: accesses.append(
+    handle = target.watch(addr + sizes[word_offset], 4, lambda write, a, n, value: accesses.append(
         (write, value, target.register("PRIMASK"))))
     yield addr, accesses
     target.unwatch(handle)
     target.set_register("PRIMASK", 0)  # the session's other tests run unmasked
+
+
+@pytest.fixture
+def pending(target):
+    """struct fw_irq_pending, its bits word watched (see watched())."""
+    yield from watched(target, "irq_pending", "irq_pending_bits")
 
 
 def call(target, name: str, pending_addr: int, line: int = 0, now_us: int = 0) -> int:
@@ -92,18 +97,8 @@ def test_take_reads_and_clears_with_interrupts_masked_and_restores_primask(targe
 
 @pytest.fixture
 def devices(target):
-    """A zeroed struct fw_devices in the target's SRAM, its `failed` word watched."""
-    target.reset_sram()
-    sizes = target.job_sizes()
-    addr = target.alloc(sizes["devices"])
-    target.write(addr, bytes(sizes["devices"]))
-    failed = addr + sizes["devices_failed"]
-    accesses: list[tuple[bool, int, int]] = []
-    handle = target.watch(failed, 4, lambda write, a, n, value: accesses.append(
-        (write, value, target.register("PRIMASK"))))
-    yield addr, accesses
-    target.unwatch(handle)
-    target.set_register("PRIMASK", 0)
+    """struct fw_devices, its `failed` word watched (see watched())."""
+    yield from watched(target, "devices", "devices_failed")
 
 
 def fail(target, devices_addr: int, device: int, status: int) -> None:
