@@ -152,6 +152,75 @@ def test_a_unicast_that_is_never_acked_fails_after_the_retries():
     assert a.stats().messages_failed == 1
 
 
+def test_a_broadcast_the_radio_could_not_send_is_not_counted_as_sent():
+    # link.h: a failed send did not put the fragment on the air: the same fragment goes again
+    # after a backoff, up to unicast_retries times, then the message FAILED; never DONE.
+    a, b = Link(1, unicast_retries=2, repair=lib.LINK_REPAIR_NONE), Link(2)
+    _, mid = a.send(BROADCAST, big(100))
+    now, sent = 0, []
+    while a.state(mid) not in (lib.LINK_MSG_DONE, lib.LINK_MSG_FAILED):
+        rc, pkt, wake = a.next_packet(now)
+        if rc != OK:
+            now = wake
+            continue
+        sent.append(pkt.data)
+        a.tx_done(lib.FW_ERR_DEVICE, now)
+    assert a.state(mid) == lib.LINK_MSG_FAILED
+    assert len(sent) == 3 and len(set(sent)) == 1  # fragment 0, three times, nothing after
+    assert a.stats().messages_done == 0 and a.stats().unicast_failures == 3
+    for p in sent:
+        b.receive(p, now)
+    assert b.take_all() == []
+
+
+def test_a_failure_mid_message_resends_that_fragment_and_the_message_still_arrives():
+    a, b = Link(1, repair=lib.LINK_REPAIR_NONE), Link(2)
+    message = big(100)
+    _, mid = a.send(BROADCAST, message)
+    now, fails = 0, 0
+    while a.state(mid) != lib.LINK_MSG_DONE:
+        rc, pkt, wake = a.next_packet(now)
+        if rc != OK:
+            now = wake
+            continue
+        if pkt.data[3] == 2 and fails == 0:  # fragment 2's send fails once
+            fails += 1
+            a.tx_done(lib.FW_ERR_DEVICE, now)
+            continue
+        b.receive(pkt.data, now)
+        a.tx_done(OK, now)
+        now += 1
+    assert [m[2] for m in b.take_all()] == [message]
+
+
+def test_abort_all_fails_every_active_message_and_frees_the_outbox():
+    a = Link(1)
+    ids = [a.send(BROADCAST, big(300))[1], a.send(2, heartbeat()), a.send(BROADCAST, big(200))[1]]
+    ids[1] = ids[1][1]
+    rc, pkt, _ = a.next_packet(0)  # the heartbeat goes first and is in flight
+    assert rc == OK
+    aborted = ffi.new("uint32_t *")
+    assert lib.link_abort_all(a.l, aborted) == OK and aborted[0] == 3
+    assert [a.state(i) for i in ids] == [lib.LINK_MSG_FAILED] * 3
+    assert a.tx_done(OK, 1) == OK  # the packet in flight still ends, and changes nothing
+    assert a.state(ids[1]) == lib.LINK_MSG_FAILED
+    assert a.next_packet(2)[0] == NOT_FOUND
+    assert a.stats().messages_failed == 3
+    for _ in range(lib.LINK_OUTBOX_ENTRIES):  # every entry can be reused
+        assert a.send(2, heartbeat())[0] == OK
+    assert lib.link_abort(a.l, ids[0]) == NOT_FOUND
+    assert lib.link_abort_all(ffi.NULL, ffi.NULL) == lib.FW_ERR_INVALID_ARG
+
+
+def test_abort_ends_one_message_only():
+    a = Link(1)
+    _, m1 = a.send(BROADCAST, big(300))
+    _, m2 = a.send(2, heartbeat())
+    assert lib.link_abort(a.l, m1) == OK
+    assert a.state(m1) == lib.LINK_MSG_FAILED and a.state(m2) == lib.LINK_MSG_QUEUED
+    assert lib.link_abort(a.l, m1) == NOT_FOUND
+
+
 def test_small_messages_are_copied_large_ones_referenced():
     a, b = Link(1), Link(2)
     small = bytearray(heartbeat(5))
@@ -245,6 +314,68 @@ def test_nack_repair_fills_the_gaps_of_every_receiver():
     done_at = wake
     a.poll(done_at)
     assert a.state(mid) == lib.LINK_MSG_DONE
+
+
+def _nack(target_sender: int, mid: int, count: int, missing_set, sender: int = 9,
+          message_id: int = 0) -> list[bytes]:
+    missing = bytearray(lib.FRAG_MASK_BYTES)
+    for i in missing_set:
+        missing[i // 8] |= 1 << (i % 8)
+    nack = pack(lib.MSG_TYPE_NACK, target_sender=target_sender, target_message_id=mid,
+                count=count, missing=bytes(missing[:(count + 7) // 8]))
+    return fragments(nack, sender=sender, message_id=message_id, type_=lib.MSG_TYPE_NACK)
+
+
+@pytest.mark.parametrize("rounds_max", [0, 2, 5])
+def test_nacks_while_sending_cannot_keep_a_broadcast_going(rounds_max):
+    # link.h: each round sends each fragment at most once, so a message costs at most
+    # (nack_rounds_max + 1) * count packets, however many NACKs come and whenever: here a
+    # hostile node NACKs every fragment after every packet it hears.
+    a = Link(3, nack_rounds_max=rounds_max)
+    _, mid = a.send(BROADCAST, big(500))
+    count = len(fragments(big(500)))
+    now, sent, nack_id = 200_000, [], 0
+    for _ in range(20_000):
+        rc, pkt, wake = a.next_packet(now)
+        if rc != OK:
+            if a.state(mid) == lib.LINK_MSG_DONE:
+                break
+            now = max(now + 1, wake if wake != NEVER else now + 1000)
+            continue
+        sent.append(pkt.data[3])
+        a.tx_done(OK, now)
+        for f in _nack(3, mid, count, range(count), message_id=nack_id & 0xFF):
+            a.receive(f, now)
+        nack_id += 1
+        now += 400
+    assert a.state(mid) == lib.LINK_MSG_DONE
+    assert len(sent) == (rounds_max + 1) * count
+    # round after round, in order: never a fragment twice within one round
+    assert sent == list(range(count)) * (rounds_max + 1)
+
+
+def test_a_nack_that_comes_while_the_round_goes_out_is_served_in_the_next_round():
+    a, b = Link(1), Link(2)
+    message = big(300)
+    _, mid = a.send(BROADCAST, message)
+    count = len(fragments(message))
+    now, sent = 0, []
+    while a.state(mid) != lib.LINK_MSG_DONE:
+        rc, pkt, wake = a.next_packet(now)
+        if rc != OK:
+            now = wake
+            continue
+        index = pkt.data[3]
+        sent.append(index)
+        if not (index == 2 and sent.count(2) == 1):  # b loses fragment 2 once
+            b.receive(pkt.data, now)
+        a.tx_done(OK, now)
+        if len(sent) == 6:  # mid-round, b (early, as a hidden node may) NACKs fragment 2
+            for f in _nack(1, mid, count, {2}, sender=2):
+                a.receive(f, now)
+        now += 500
+    assert sent == list(range(count)) + [2]  # once in its round, once in the next
+    assert [m[2] for m in b.take_all()] == [message]
 
 
 def test_a_receiver_gives_up_nacking_after_nacks_max():
@@ -482,11 +613,14 @@ def test_garbage_duplicates_and_reordering_never_corrupt_what_arrives(data):
         chunk += [f for f in sent if rng.random() < 0.05]  # late copies of earlier messages
         stream += [chunk[i] for i in rng.permutation(len(chunk))]
         sent += frags
+    forged = False  # a header bit flip: a valid fragment of another message id or index
     for _ in range(data.draw(st.integers(0, 40))):
         kind = rng.integers(3)
         if kind == 0:
             bad = bytearray(sent[int(rng.integers(len(sent)))])
-            bad[int(rng.integers(len(bad)))] ^= 1 << int(rng.integers(8))
+            at = int(rng.integers(len(bad)))
+            bad[at] ^= 1 << int(rng.integers(8))
+            forged = forged or at < lib.FRAG_HEADER_BYTES
             junk = bytes(bad)
         elif kind == 1:
             p = sent[int(rng.integers(len(sent)))]
@@ -505,6 +639,6 @@ def test_garbage_duplicates_and_reordering_never_corrupt_what_arrives(data):
     # A bit flip in a header can forge a fragment that disagrees with a slot, or a new
     # message id: it may cost that message, but nothing else. Without garbage, every
     # message whose fragments all arrived is delivered.
-    if b.stats().frag.malformed == 0 and b.stats().packets_foreign == 0 and \
+    if not forged and b.stats().frag.malformed == 0 and b.stats().packets_foreign == 0 and \
             b.stats().frag.crc_failures == 0:
         assert set(whole) <= set(got)

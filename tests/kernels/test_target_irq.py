@@ -21,21 +21,26 @@ from host import target_cost as tc
 from host.binding import lib
 
 
-@pytest.fixture
-def pending(target):
-    """A zeroed struct fw_irq_pending in the target's SRAM, its bits word watched:
-    (address, accesses), each access (is_write, value stored, PRIMASK at the access)."""
+def watched(target, struct_size: str, word_offset: str):
+    """A zeroed struct (its size the bench_job_sizes field `struct_size`) in the target's SRAM,
+    its 32-bit word at `word_offset` watched: yields (address, accesses), each access
+    (is_write, value stored, PRIMASK at the access)."""
     target.reset_sram()
     sizes = target.job_sizes()
-    addr = target.alloc(sizes["irq_pending"])
-    target.write(addr, bytes(sizes["irq_pending"]))
-    bits = addr + sizes["irq_pending_bits"]
+    addr = target.alloc(sizes[struct_size])
+    target.write(addr, bytes(sizes[struct_size]))
     accesses: list[tuple[bool, int, int]] = []
-    handle = target.watch(bits, 4, lambda write, a, n, value: accesses.append(
+    handle = target.watch(addr + sizes[word_offset], 4, lambda write, a, n, value: accesses.append(
         (write, value, target.register("PRIMASK"))))
     yield addr, accesses
     target.unwatch(handle)
     target.set_register("PRIMASK", 0)  # the session's other tests run unmasked
+
+
+@pytest.fixture
+def pending(target):
+    """struct fw_irq_pending, its bits word watched (see watched())."""
+    yield from watched(target, "irq_pending", "irq_pending_bits")
 
 
 def call(target, name: str, pending_addr: int, line: int = 0, now_us: int = 0) -> int:
@@ -86,3 +91,44 @@ def test_take_reads_and_clears_with_interrupts_masked_and_restores_primask(targe
     assert all(primask == 1 for _, _, primask in accesses)
     assert bits_word(target, addr) == 0
     assert call(target, "bench_irq_take", addr) == 0  # nothing fired since
+
+
+# ---- the device failure mark (core/devices.c fw_devices_fail) --------------------------------------
+
+@pytest.fixture
+def devices(target):
+    """struct fw_devices, its `failed` word watched (see watched())."""
+    yield from watched(target, "devices", "devices_failed")
+
+
+def fail(target, devices_addr: int, device: int, status: int) -> None:
+    target.call("bench_device_fail", target.put(tc.pack_words(devices_addr, device,
+                                                              status & 0xFFFFFFFF)))
+
+
+def fault_of(target, devices_addr: int, device: int) -> int:
+    at = devices_addr + target.job_sizes()["devices_fault"] + 4 * device
+    return struct.unpack("<i", target.read(at, 4))[0]
+
+
+@pytest.mark.parametrize("masked_before", [0, 1], ids=["interrupts enabled", "nested"])
+def test_a_device_failure_is_marked_with_interrupts_masked_and_keeps_its_first_status(
+        target, devices, masked_before):
+    # The radio ISR marks the radio failed while a step may be marking the IMU: both are a
+    # read-modify-write of d->failed, each must be whole (core/devices.h).
+    addr, accesses = devices
+    target.set_register("PRIMASK", masked_before)
+    fail(target, addr, lib.FW_DEVICE_IMU, lib.FW_ERR_TIMEOUT)
+    assert target.register("PRIMASK") == masked_before
+    assert [w for w, _, _ in accesses] == [False, True] and accesses[-1][1] == 1 << lib.FW_DEVICE_IMU
+    assert all(primask == 1 for _, _, primask in accesses)
+
+    accesses.clear()
+    fail(target, addr, lib.FW_DEVICE_RADIO, lib.FW_ERR_DEVICE)
+    fail(target, addr, lib.FW_DEVICE_IMU, lib.FW_ERR_NACK)  # already failed: the first stays
+    assert target.register("PRIMASK") == masked_before
+    assert accesses and all(primask == 1 for _, _, primask in accesses)
+    assert accesses[1][1] == (1 << lib.FW_DEVICE_IMU) | (1 << lib.FW_DEVICE_RADIO)
+    assert fault_of(target, addr, lib.FW_DEVICE_IMU) == lib.FW_ERR_TIMEOUT
+    assert fault_of(target, addr, lib.FW_DEVICE_RADIO) == lib.FW_ERR_DEVICE
+    assert fault_of(target, addr, lib.FW_DEVICE_TOF) == lib.FW_OK

@@ -244,7 +244,7 @@ def test_a_sample_carries_the_largest_bin_magnitude_of_each_band_of_its_record()
 ])
 def test_a_navigation_value_out_of_range_is_refused_by_name(key, value):
     config = Config(firmware=updated(FirmwareConfig(), mission="explore", navigation={key: value}))
-    with pytest.raises(ConfigError, match=rf"firmware\.navigation\.\w+"):
+    with pytest.raises(ConfigError, match=r"firmware\.navigation\.\w+"):
         check_firmware_config(config)
 
 
@@ -357,3 +357,41 @@ def test_a_plate_beyond_the_navigation_s_range_is_refused_by_name():
                                         "thickness_m": 0.05}})
     with pytest.raises(ConfigError, match=r"plate\.size_m: a 40\.0 m x 1\.0 m plate"):
         check_config(Config(firmware=updated(FirmwareConfig(), mission="explore")), big)
+
+
+@pytest.mark.parametrize("pose_m, taken", [((0.5, 0.5), True), ((1.09, -0.09), True),
+                                            ((1.2, 0.5), False), ((0.5, -30.0), False)])
+def test_a_fix_off_the_plate_by_more_than_the_margin_is_refused(monkeypatch, pose_m, taken):
+    """config.h FW_FIX_MARGIN_MM (100 mm): a position reply farther off the 1 m plate is no
+    place the robot can stand; it is refused (logged) and the robot asks again."""
+    setup = build_mission(Config(mission=MissionConfig(robots=1, duration_s=2.0, seed=3),
+                                 firmware=updated(FirmwareConfig(), mission="explore")),
+                          progress=False)
+    monkeypatch.setattr(setup.station, "pose", lambda robot, now: (*pose_m, 0.0))
+    setup.swarm.run(2_000_000)
+    report = setup.robots[0].firmware.explore_report()
+    refused = [line.text for line in setup.devices[0].hardware.log if "off the plate refused" in line.text]
+    assert (report.fixes > 0) == taken
+    assert bool(refused) == (not taken)
+    if not taken:
+        x_mm, y_mm = (round(v * 1000) for v in pose_m)
+        assert refused[0] == f"robot 0: fix ({x_mm}, {y_mm}) mm off the plate refused"
+        assert setup.station.replies_sent >= 2  # asked again
+
+
+def test_a_position_reply_from_a_robot_id_is_no_fix(monkeypatch):
+    """Only the base station (FW_BASE_STATION_ID) gives fixes: with its replies withheld, a
+    node under robot id 3 answering every seq the robot used gives it none."""
+    from helpers.radio import impostor_station, position_reply
+
+    setup = build_mission(Config(mission=MissionConfig(robots=1, duration_s=3.0, seed=3),
+                                 firmware=updated(FirmwareConfig(), mission="explore")),
+                          progress=False)
+    monkeypatch.setattr(setup.station, "_reply_position", lambda robot, seq, now: None)
+    impostor = impostor_station(setup, node_id=3, beacon_period_us=0)
+    setup.swarm.run(500_000)
+    for seq in range(1, 6):
+        impostor.send(0, position_reply(0, 500, 500, seq))
+    setup.swarm.run(3_000_000)
+    assert setup.robots[0].firmware.comms_report().link.messages_received >= 5
+    assert setup.robots[0].firmware.explore_report().fixes == 0

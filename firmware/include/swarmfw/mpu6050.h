@@ -35,8 +35,9 @@
  * start (a sample between the INT_STATUS clear and the FIFO enable, or between the FIFO
  * enable and the interrupt enable) is still placed right. rec.first_sample_us is then the
  * edge's time plus or minus whole periods, on the caller's clock (rec.stamp EXACT). Without
- * an interrupt line, or if no edge was handed over before the record is full, it is
- * start_us + period / 2, within half a period (rec.stamp ESTIMATED). An overflow restart
+ * an interrupt line, if no edge was handed over before the record is full, or if the count
+ * reads cannot place the edge (MPU6050_STAMP_BUSY_MAX), it is start_us + period / 2, within
+ * half a period (rec.stamp ESTIMATED). An overflow restart
  * arms DATA_RDY again for the restarted record.
  *
  * Sample rate. [RM 4.2]: Sample Rate = Gyroscope Output Rate / (1 + SMPLRT_DIV), with the gyro
@@ -56,6 +57,14 @@
  * counts the restart; after more than `max_overflow_restarts` restarts of one record it enters its
  * fault state with FW_ERR_OVERFLOW. record_poll's next wake-up keeps the FIFO at most half full
  * (85 samples) when the caller honours it.
+ *
+ * A record that does not fill. A chip that browns out and comes back with its reset values
+ * [RM 3] is asleep with its FIFO off: FIFO_COUNT reads 0 for ever, without an overflow. So a
+ * count of 0 read two periods or more after the FIFO (re)started or was last counted makes
+ * the driver read PWR_MGMT_1: SLEEP set means the chip reset, FW_ERR_DEVICE (logged). Whatever
+ * else stops the samples, a record not full by start_us + n_samples * period * 5/4 +
+ * cfg.record_margin_ms (from its last restart) ends in FW_ERR_TIMEOUT, logged with the samples
+ * it holds; record_poll's wake-up is never later than that deadline.
  *
  * Errors and retries. Every transfer is checked, logged in one line naming the instance
  * ("mpu6050[0]@0x68: read FIFO_COUNT failed (-4)") and returned. The datasheets prescribe no
@@ -101,8 +110,14 @@
  * oscillators the chip may clock from vary by 1 % over temperature [PS 7.15]) of its clock
  * bracket; a read that may have straddled a sample is not used, the driver asks to be
  * polled again half a period later. */
+/* A record's slack beyond a quarter more than its nominal length (cfg.record_margin_ms). */
+#define MPU6050_RECORD_MARGIN_MS 100
 #define MPU6050_STAMP_GUARD_US 4
 #define MPU6050_STAMP_GUARD_SHIFT 6
+/* A count read that straddled a sample is tried again half a period later, at most this many
+ * times; and not at all once the guard is half a period or more (a first read that came late:
+ * the bracket then always holds a sample instant). Sample 0 is then estimated (logged). */
+#define MPU6050_STAMP_BUSY_MAX 4
 
 /* ACCEL_CONFIG AFS_SEL: full scale and sensitivity [PS 6.2]. */
 enum mpu6050_accel_range {
@@ -155,7 +170,8 @@ struct mpu6050_config {
 	uint8_t max_overflow_restarts; /* restarts of one record allowed before FW_ERR_OVERFLOW, 1..255 */
 	uint8_t irq_line;         /* enum hal_irq_line of the INT pin (HAL_IRQ_IMU) */
 	uint16_t stuck_run_samples; /* identical samples in a row that mean "stuck"; 0: no check */
-	uint16_t reserved2;
+	uint16_t record_margin_ms; /* a record not full by start + n_samples * period * 5/4 + this
+				    * ends in FW_ERR_TIMEOUT, 1..60000 (MPU6050_RECORD_MARGIN_MS) */
 	uint32_t sample_rate_hz;  /* requested; the nearest achievable rate is used */
 };
 
@@ -189,6 +205,7 @@ struct mpu6050_record {
 	uint32_t stamp;      /* enum mpu6050_stamp */
 	int16_t last;        /* last stored sample (stuck check) */
 	uint16_t run;        /* identical samples in a row (stuck check) */
+	uint8_t stamp_busy;  /* count reads that straddled a sample (MPU6050_STAMP_BUSY_MAX) */
 };
 
 struct mpu6050_dev {
@@ -252,6 +269,10 @@ int32_t mpu6050_record_poll(struct mpu6050_dev *dev, uint64_t now_us, uint64_t *
  * FW_ERR_INVALID_ARG for a NULL `dev`, else FW_OK (whether the edge was used or not).
  */
 int32_t mpu6050_irq(struct mpu6050_dev *dev, uint64_t irq_us);
+
+/* Pure: how far (us) a FIFO count read may lie outside its clock bracket, `elapsed_us`
+ * after the edge: MPU6050_STAMP_GUARD_US + elapsed_us / 2^MPU6050_STAMP_GUARD_SHIFT. */
+uint64_t mpu6050_stamp_guard_us(uint64_t elapsed_us);
 
 /*
  * Pure: sample 0's time from a DATA_RDY edge. The edge at `irq_us` is a sample instant; the

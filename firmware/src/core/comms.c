@@ -67,7 +67,11 @@ static void inbox_drain(struct fw_robot *robot, uint64_t now_us)
 			continue; /* the link checked version and type; a body it cannot parse is dropped */
 		}
 		if (parsed.type == MSG_TYPE_TIME_BEACON) {
-			beacon_take(robot, &m, &parsed);
+			/* the swarm's clock is the base station's: a beacon from anyone else (a robot
+			 * gone wrong, a forged packet) is not taken */
+			if (m.sender_id == FW_BASE_STATION_ID) {
+				beacon_take(robot, &m, &parsed);
+			}
 		} else if (robot->mission->on_message != NULL) {
 			robot->mission->on_message(robot, &m, &parsed, now_us);
 		}
@@ -102,6 +106,11 @@ static void transmit_next(struct fw_robot *robot, uint64_t now_us, uint64_t *wak
 		return;
 	}
 	int32_t rc = link_packet_due(&c->link, now_us, &wake);
+	if (rc != FW_OK) {
+		/* nothing due now (a floor, a backoff, a NACK postponed): the listen drawn for it is
+		 * not this one's to use; the packet due next listens anew */
+		c->look_us = FW_WAKE_NEVER;
+	}
 	if (rc == FW_OK && c->listen_first) {
 		if (c->look_us == FW_WAKE_NEVER) {
 			c->look_us = now_us + listen_random(c, FW_LBT_LISTEN_US + 1u);
@@ -133,6 +142,27 @@ static void transmit_next(struct fw_robot *robot, uint64_t now_us, uint64_t *wak
 	*wake_us = d->radio_wake_us < *wake_us ? d->radio_wake_us : *wake_us;
 }
 
+/* The radio failed: nothing in the outbox can go out any more. Every message still waiting
+ * or repairing fails at once, so that whoever waits for one (listen's share phase) goes on
+ * instead of waiting for ever. */
+static void radio_lost(struct fw_robot *robot, uint64_t now_us)
+{
+	struct fw_comms *c = &robot->comms;
+	uint32_t aborted = 0u;
+
+	if (c->in_flight) {
+		c->in_flight = false;
+		(void)link_tx_done(&c->link, robot->dev.fault[FW_DEVICE_RADIO], now_us);
+	}
+	if (c->radio_lost) {
+		return;
+	}
+	c->radio_lost = true;
+	(void)link_abort_all(&c->link, &aborted);
+	(void)hal_logf(&robot->hal, HAL_LOG_WARNING, "robot %u: radio failed, %u messages dropped",
+		       robot->cfg.robot_id, aborted);
+}
+
 int32_t fw_comms_service(struct fw_robot *robot, uint64_t now_us, uint64_t *wake_us)
 {
 	struct fw_comms *c = &robot->comms;
@@ -151,9 +181,8 @@ int32_t fw_comms_service(struct fw_robot *robot, uint64_t now_us, uint64_t *wake
 			(void)link_tx_done(&c->link, d->tx_status, now_us);
 		}
 	}
-	if ((d->failed & (1u << FW_DEVICE_RADIO)) != 0u && c->in_flight) {
-		c->in_flight = false;
-		(void)link_tx_done(&c->link, d->fault[FW_DEVICE_RADIO], now_us);
+	if ((d->failed & (1u << FW_DEVICE_RADIO)) != 0u) {
+		radio_lost(robot, now_us);
 	}
 	int32_t rc = link_poll(&c->link, now_us, &wake);
 	if (rc != FW_OK) {

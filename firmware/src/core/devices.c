@@ -1,6 +1,7 @@
 /* The robot's devices (see core/devices.h). */
 #include "core/devices.h"
 
+#include <stdatomic.h>
 #include <stddef.h>
 
 #include "port.h"
@@ -70,12 +71,15 @@ int32_t fw_devices_init(struct fw_devices *d, const struct hal *hal, const struc
 	return rc;
 }
 
-static void device_failed(struct fw_devices *d, uint32_t device, int32_t status)
+void fw_devices_fail(struct fw_devices *d, uint32_t device, int32_t status)
 {
+	uint32_t key = port_irq_save();
+
 	if ((d->failed & (1u << device)) == 0u) {
 		d->failed |= 1u << device;
 		d->fault[device] = status;
 	}
+	port_irq_restore(key);
 }
 
 static bool is_failed(const struct fw_devices *d, uint32_t device)
@@ -106,7 +110,7 @@ static void imu_service(struct fw_devices *d, uint64_t now_us, uint64_t *wake_us
 	if (rc == FW_ERR_BUSY) {
 		*wake_us = earliest(*wake_us, wake);
 	} else if (rc != FW_OK) {
-		device_failed(d, FW_DEVICE_IMU, rc);
+		fw_devices_fail(d, FW_DEVICE_IMU, rc);
 	}
 }
 
@@ -132,13 +136,13 @@ static void tof_service(struct fw_devices *d, uint64_t now_us, uint32_t irq_bits
 	}
 	int32_t rc = tof_array_poll(&d->tof, now_us, &wake);
 	if (rc != FW_OK && rc != FW_ERR_BUSY) {
-		device_failed(d, FW_DEVICE_TOF, rc);
+		fw_devices_fail(d, FW_DEVICE_TOF, rc);
 		d->tof_dead = true; /* no sensor left, or the XSHUT pins cannot be driven */
 		return;
 	}
 	for (uint32_t i = 0; i < TOF_ARRAY_COUNT; i++) {
 		if (d->tof.sensor[i].state == TOF_SENSOR_FAULT) {
-			device_failed(d, FW_DEVICE_TOF, d->tof.sensor[i].fault);
+			fw_devices_fail(d, FW_DEVICE_TOF, d->tof.sensor[i].fault);
 		}
 	}
 	d->tof_wake_us = wake;
@@ -164,6 +168,9 @@ static void ring_push(struct fw_devices *d, const struct nrf24l01_packet *pkt, u
 	}
 	r->pkt[r->head].pkt = *pkt;
 	r->pkt[r->head].rx_us = rx_us;
+	/* the slot is written before the head says it is there (a compiler fence: one core, and
+	 * the consumer only runs between interrupts) */
+	atomic_signal_fence(memory_order_release);
 	r->head = next;
 }
 
@@ -171,11 +178,17 @@ bool fw_devices_packet_take(struct fw_devices *d, struct fw_rx_packet *out)
 {
 	struct fw_packet_ring *r = &d->rx;
 
-	if (r->tail == r->head) {
+	uint8_t tail = r->tail;
+
+	if (tail == r->head) {
 		return false;
 	}
-	*out = r->pkt[r->tail];
-	r->tail = (uint8_t)((r->tail + 1u) % FW_RADIO_RING_PACKETS);
+	atomic_signal_fence(memory_order_acquire); /* the slot is read after the head that shows it */
+	*out = r->pkt[tail];
+	/* ...and read out before the tail gives it back to the ISR, which may fill it at once: the
+	 * copy must not be moved after the store (volatile orders only the volatile accesses) */
+	atomic_signal_fence(memory_order_release);
+	r->tail = (uint8_t)((tail + 1u) % FW_RADIO_RING_PACKETS);
 	return true;
 }
 
@@ -192,7 +205,7 @@ void fw_devices_radio_isr(struct fw_devices *d, uint64_t now_us)
 		ring_push(d, &pkts[i], now_us);
 	}
 	if (rc != FW_OK && rc != FW_ERR_STATE) {
-		device_failed(d, FW_DEVICE_RADIO, rc);
+		fw_devices_fail(d, FW_DEVICE_RADIO, rc);
 	}
 }
 
@@ -233,7 +246,7 @@ static void radio_service(struct fw_devices *d, uint64_t now_us, uint32_t irq_bi
 	}
 	port_irq_restore(key);
 	if (rc != FW_OK) {
-		device_failed(d, FW_DEVICE_RADIO, rc);
+		fw_devices_fail(d, FW_DEVICE_RADIO, rc);
 		return;
 	}
 	*wake_us = earliest(*wake_us, d->radio_wake_us);
@@ -257,7 +270,7 @@ int32_t fw_devices_radio_carrier(struct fw_devices *d, uint64_t now_us, bool *bu
 	int32_t rc = nrf24l01_carrier_get(&d->radio, now_us, busy, ready_us);
 	port_irq_restore(key);
 	if (rc != FW_OK && rc != FW_ERR_BUSY) {
-		device_failed(d, FW_DEVICE_RADIO, rc);
+		fw_devices_fail(d, FW_DEVICE_RADIO, rc);
 	}
 	return rc;
 }
@@ -275,7 +288,7 @@ int32_t fw_devices_radio_send(struct fw_devices *d, uint8_t dest, bool ack, cons
 			 : nrf24l01_send_broadcast(&d->radio, data, len, now_us, &wake);
 	port_irq_restore(key);
 	if (rc != FW_OK) {
-		device_failed(d, FW_DEVICE_RADIO, rc);
+		fw_devices_fail(d, FW_DEVICE_RADIO, rc);
 		return rc;
 	}
 	d->radio_wake_us = earliest(d->radio_wake_us, wake);

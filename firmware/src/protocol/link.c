@@ -14,6 +14,8 @@
 _Static_assert(LINK_COPY_MAX_BYTES == MSG_SINGLE_MAX_BYTES, "one-fragment messages are copied");
 _Static_assert(LINK_PACKET_MAX_BYTES == FRAG_PACKET_MAX_BYTES, "a link packet is a fragment");
 _Static_assert(FRAG_SLOTS < 255 && LINK_OUTBOX_ENTRIES < 255, "indices fit a byte");
+_Static_assert(LINK_COPY_MAX_BYTES <= FRAG_DATA_MAX_BYTES - FRAG_CRC_BYTES,
+	       "a copied message is one fragment, never NACK-repaired: copy and next share memory");
 
 #define LINK_MAGIC 0x4C494E4Bu /* "LINK" */
 #define INFLIGHT_NONE 0u
@@ -251,8 +253,8 @@ int32_t link_send(struct link *l, uint8_t dest, const uint8_t *msg, uint16_t len
 	*e = (struct link_out){.dest = dest, .order = l->next_order++, .wait_until_us = 0u};
 	const uint8_t *source = msg;
 	if (len <= LINK_COPY_MAX_BYTES) {
-		memcpy(e->copy, msg, len);
-		source = e->copy;
+		memcpy(e->u.copy, msg, len);
+		source = e->u.copy;
 	}
 	uint8_t count;
 	(void)frag_fragment_count(len, &count);
@@ -328,6 +330,13 @@ static void out_round_end(struct link *l, struct link_out *e, uint64_t now_us)
 	if ((e->tx.flags & FRAG_FLAG_REPAIR) != 0u) {
 		e->state = LINK_MSG_REPAIR_WAIT;
 		e->wait_until_us = now_us + l->cfg.nack_window_us;
+		/* what was NACKed while this round went out is the next round's */
+		memcpy(e->todo, e->u.next, FRAG_MASK_BYTES);
+		memset(e->u.next, 0, FRAG_MASK_BYTES);
+		if (mask_first(e->todo, e->tx.count) >= 0) {
+			e->wait_until_us = min_u64(e->wait_until_us,
+						   now_us + l->cfg.nack_jitter_us + LINK_NACK_GATHER_US);
+		}
 		return;
 	}
 	e->round++;
@@ -353,8 +362,13 @@ static void nack_apply(struct link *l, const struct msg_nack *n, uint64_t now_us
 		if (e->round >= l->cfg.nack_rounds_max) {
 			break; /* out of rounds: counted late below */
 		}
+		/* While a round goes out its todo only shrinks: a NACKed fragment not still to come
+		 * in this round waits for the next (see link.h). */
+		uint8_t *mask = e->state == LINK_MSG_SENDING ? e->u.next : e->todo;
 		for (uint32_t b = 0; b < FRAG_MASK_BYTES; b++) {
-			e->todo[b] = (uint8_t)(e->todo[b] | n->missing[b]);
+			uint8_t add = e->state == LINK_MSG_SENDING ? (uint8_t)(n->missing[b] & ~e->todo[b])
+								   : n->missing[b];
+			mask[b] = (uint8_t)(mask[b] | add);
 		}
 		if (e->state == LINK_MSG_REPAIR_WAIT) {
 			/* gather the other receivers' NACKs, then repair */
@@ -679,9 +693,12 @@ int32_t link_tx_done(struct link *l, int32_t status, uint64_t now_us)
 	struct link_out *e = &l->out[l->inflight_index];
 	uint8_t index = l->inflight_fragment;
 	if (e->state != LINK_MSG_SENDING) {
-		return FW_OK; /* cannot happen: only tx_done ends a sending entry */
+		return FW_OK; /* aborted while in flight (link_abort): nothing left to account */
 	}
-	if (e->dest != LINK_DEST_BROADCAST && status != FW_OK) {
+	/* A send that failed did not put the fragment on the air, broadcast or not: it is not
+	 * counted as sent, and the fragment is tried again (a broadcast has no ack to wait for,
+	 * so only a failure of the radio itself gets here). */
+	if (status != FW_OK) {
 		l->stats.unicast_failures++;
 		e->attempts++;
 		if (e->attempts > l->cfg.unicast_retries) {
@@ -696,6 +713,50 @@ int32_t link_tx_done(struct link *l, int32_t status, uint64_t now_us)
 	mask_clear_bit(e->todo, index);
 	if (mask_first(e->todo, e->tx.count) < 0) {
 		out_round_end(l, e, now_us);
+	}
+	return FW_OK;
+}
+
+/* ---- aborting --------------------------------------------------------------------------------- */
+
+static bool out_abort(struct link *l, struct link_out *e)
+{
+	if (!out_active(e)) {
+		return false;
+	}
+	out_finish(l, e, LINK_MSG_FAILED);
+	return true;
+}
+
+int32_t link_abort(struct link *l, uint8_t message_id)
+{
+	if (!valid(l)) {
+		return FW_ERR_INVALID_ARG;
+	}
+	for (uint32_t i = 0; i < LINK_OUTBOX_ENTRIES; i++) {
+		struct link_out *e = &l->out[i];
+		if (e->tx.message_id == message_id && out_abort(l, e)) {
+			return FW_OK;
+		}
+	}
+	return FW_ERR_NOT_FOUND;
+}
+
+int32_t link_abort_all(struct link *l, uint32_t *aborted)
+{
+	uint32_t n = 0u;
+
+	if (!valid(l)) {
+		return FW_ERR_INVALID_ARG;
+	}
+	for (uint32_t i = 0; i < LINK_OUTBOX_ENTRIES; i++) {
+		n += out_abort(l, &l->out[i]) ? 1u : 0u;
+	}
+	for (uint32_t i = 0; i < FRAG_SLOTS; i++) {
+		nack_timer_disarm(l, (uint8_t)i); /* no NACK can go out either */
+	}
+	if (aborted != NULL) {
+		*aborted = n;
 	}
 	return FW_OK;
 }
