@@ -193,7 +193,7 @@ def test_an_imu_that_resets_mid_record_ends_in_the_fault_state_not_a_hang():
     swarm = Swarm(scheduler)
     hardware = RobotHardware(clock=lambda: scheduler.now_us, seed=0)
     model = attach_mpu6050(hardware, SyntheticSource(), np.random.default_rng(0))
-    robot = swarm.add(hardware, updated(FirmwareConfig(), imu={"record_duration_ms": 2000}))
+    robot = swarm.add(hardware, updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 2000}))
     swarm.run(until_us=4_000_000)
     assert (robot.firmware.report().state, robot.firmware.report().phase) == ("running", "record")
     model._power_on_reset(scheduler.now_us)

@@ -73,7 +73,7 @@ def test_a_packet_held_after_its_listen_listens_again_before_it_goes():
     rpd_read = 0x09  # R_REGISTER | RPD (nRF24L01+ PS §9)
     lbt_listen_us = 300  # FW_LBT_LISTEN_US (firmware/src/core/comms.h)
     config = Config(mission=MissionConfig(robots=2, seed=2, duration_s=12, clock_ppm=30.0),
-                    firmware=updated(FirmwareConfig(), imu={"record_duration_ms": 1500},
+                    firmware=updated(FirmwareConfig(mission="listen"), imu={"record_duration_ms": 1500},
                                      listen={"rounds": 2, "period_ms": 2500, "timeout_ms": 3000}))
     setup = build_mission(config, progress=False)
     robot, chip0, chip1 = setup.robots[0], setup.devices[0].radio, setup.devices[1].radio
