@@ -265,6 +265,28 @@ def test_store_scales_grow_and_keep_every_value_comparable():
     assert lib.mode_samples_get(s, 4, x, y, out) == lib.FW_ERR_INVALID_ARG
 
 
+def test_a_sample_of_no_mode_value_is_refused_and_wipes_nothing():
+    # A review's repro: five values at exponent -14, then one (1, 1) at exponent 100 grew the
+    # scale by 114 bits and every stored value read 0.0. Mode values are of order 1.
+    s = ffi.new("struct mode_samples *")
+    lib.mode_samples_init(s, 2)
+    e, m = sample_mantissas(np.array([(1.22, -0.92)]))
+    good = ffi.new("int16_t[]", [int(x) for x in m[0]])
+    for k in range(5):
+        assert lib.mode_samples_add(s, k, k, int(e[0]), good, ffi.NULL) == lib.FW_OK
+    forged = ffi.new("int16_t[]", [1, 1])
+    assert lib.mode_samples_add(s, 9, 9, 100, forged, ffi.NULL) == lib.FW_ERR_INVALID_ARG
+    assert lib.mode_samples_set(s, 0, 100, forged) == lib.FW_ERR_INVALID_ARG
+    _, got = store_arrays(s)
+    assert s.count == 5 and np.all(np.abs(got - np.array([1.22, -0.92])) <= 2.0 ** -12)
+    # the bound: |value| < 2^MODE_SAMPLES_VALUE_LOG2_MAX (1024) is taken, 1024 is not
+    big = ffi.new("int16_t[]", [16383, 1])
+    assert lib.mode_samples_add(s, 7, 7, lib.MODE_SAMPLES_VALUE_LOG2_MAX - 14, big, ffi.NULL) == lib.FW_OK
+    over = ffi.new("int16_t[]", [16384, 1])
+    assert lib.mode_samples_add(s, 8, 8, lib.MODE_SAMPLES_VALUE_LOG2_MAX - 14, over, ffi.NULL) == lib.FW_ERR_INVALID_ARG
+    assert s.count == 6
+
+
 def test_store_positions_first_values_later_and_full():
     s = ffi.new("struct mode_samples *")
     lib.mode_samples_init(s, 2)

@@ -468,9 +468,11 @@ def test_budget_build_log_goes_to_the_log_stream(tmp_path, monkeypatch):
 def test_budget_command_json_on_the_real_target(target_build):
     from host.mission.inspect import per_sample_figures
 
+    # The command loads the firmware library (its per-sample figures): a sanitized build
+    # needs its runtime preloaded in the child as in this process, so the environment stays.
     done = subprocess.run([sys.executable, "-m", "host.budget", "--json", "--no-cycles",
                            "--build-dir", str(target_build)],
-                          cwd=REPO, env=_tool_env(), capture_output=True, text=True)
+                          cwd=REPO, env=dict(os.environ), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     report = json.loads(done.stdout)
     on_disk = json.loads((target_build / "budget.json").read_text())

@@ -25,6 +25,8 @@
 #define MODE_SAMPLES_NO_VALUE (-32768)
 /* A mode whose scale no value has set yet. */
 #define MODE_SAMPLES_EXP_UNSET (-128)
+/* Mode values are below 2^this in magnitude (mode_samples_add and _set refuse others). */
+#define MODE_SAMPLES_VALUE_LOG2_MAX 10
 
 struct mode_samples {
 	uint16_t count;    /* samples held */

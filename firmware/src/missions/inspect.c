@@ -188,6 +188,18 @@ static int32_t inspect_init(struct fw_robot *robot)
 	return rc;
 }
 
+/* num / den in ppm for the reports, 0 where it is undefined; clamped in float first (a float
+ * out of int32's range converts differently on the host and on the target's soft float). */
+static int32_t ppm_of(float num, float den)
+{
+	const float ppm = den != 0.0f ? 1e6f * num / den : 0.0f;
+
+	if (!(ppm == ppm)) {
+		return 0;
+	}
+	return ppm > 2e9f ? 2000000000 : (ppm < -2e9f ? -2000000000 : (int32_t)ppm);
+}
+
 /* A heard sample's values join the store (its position joins the explore store too). */
 static void sample_heard(struct fw_robot *robot, const struct msg_sample *s)
 {
@@ -197,8 +209,11 @@ static void sample_heard(struct fw_robot *robot, const struct msg_sample *s)
 		r->rep.samples_late++;
 		return;
 	}
-	if (s->modes != robot->cfg.bands.count) {
-		r->rep.samples_refused++;
+	const struct fw_navigation_config *n = &robot->cfg.navigation;
+	if (s->modes != robot->cfg.bands.count || s->x_mm < -FW_FIX_MARGIN_MM || s->y_mm < -FW_FIX_MARGIN_MM ||
+	    s->x_mm > (int32_t)n->plate_x_mm + FW_FIX_MARGIN_MM ||
+	    s->y_mm > (int32_t)n->plate_y_mm + FW_FIX_MARGIN_MM) {
+		r->rep.samples_refused++; /* another plan's, or a position no robot on the plate has */
 		return;
 	}
 	const bool valued = s->mant[0] != INSPECT_NO_VALUE;
@@ -222,7 +237,9 @@ static void reference_heard(struct fw_robot *robot, const struct msg_band_record
 		return; /* another slot's */
 	}
 	const int32_t dt = wrapped_dt_us(r->first_swarm_us, b->start_us, timing_grid_us(&robot->cfg));
-	if (arena_alloc(&robot->arena, b->bands_len, 4u, &p) != FW_OK) {
+	uint32_t mark = 0u;
+	if (arena_mark(&robot->arena, &mark) != FW_OK ||
+	    arena_alloc(&robot->arena, b->bands_len, 4u, &p) != FW_OK) {
 		r->rep.values_failed++;
 		return;
 	}
@@ -247,6 +264,10 @@ static void reference_heard(struct fw_robot *robot, const struct msg_band_record
 		rc = modal_job_begin(r->modal, &own, &other, robot->dev.imu.rate.rate_mhz, dt);
 	}
 	if (rc != FW_OK) {
+		/* the copy goes: a reference that keeps failing (fdd re-broadcasts every share_ms)
+		 * must not fill the arena */
+		(void)arena_release(&robot->arena, mark);
+		r->ref_copy = NULL;
 		r->rep.values_failed++;
 		r->rep.last_values_status = rc;
 		return;
@@ -478,7 +499,7 @@ static int32_t values_step(struct fw_robot *robot, uint64_t now_us, struct fw_ph
 	}
 	r->rep.last_values_status = rc;
 	if (rc == FW_OK) {
-		r->rep.last_imag_ppm = (int32_t)(v.value[0] != 0.0f ? 1e6f * v.imag[0] / v.value[0] : 0.0f);
+		r->rep.last_imag_ppm = ppm_of(v.imag[0], v.value[0]);
 	}
 	values_set(robot, &v, rc == FW_OK);
 	(void)arena_reset(&robot->arena);
@@ -686,9 +707,8 @@ static int32_t estimate_step(struct fw_robot *robot, uint64_t now_us, struct fw_
 		       "robot %u: damage map of %u samples, %u tiles: %u of %u cells flagged "
 		       "(D mean %d, std %d, threshold %d, ppm of max)",
 		       robot->cfg.robot_id, r->stats.samples, r->stats.tiles, r->stats.cells_flagged,
-		       r->stats.cells, (int32_t)(1e6f * r->stats.mean_d / r->stats.max_d),
-		       (int32_t)(1e6f * r->stats.std_d / r->stats.max_d),
-		       (int32_t)(1e6f * r->stats.threshold / r->stats.max_d));
+		       r->stats.cells, ppm_of(r->stats.mean_d, r->stats.max_d),
+		       ppm_of(r->stats.std_d, r->stats.max_d), ppm_of(r->stats.threshold, r->stats.max_d));
 	return FW_PHASE_NEXT;
 }
 
