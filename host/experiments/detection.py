@@ -148,7 +148,8 @@ def run_inspect(spec: dict[str, Any]) -> dict[str, Any]:
               if r.get("detection") is not None and r.get("score_map") is not None]
     host = result.detection_host if getattr(result, "detection_host", None) else None
     return detection_outcome(robots, damages,
-                             None if host is None else (host, np.asarray(result.score_map_host)))
+                             None if host is None else (host, np.asarray(result.score_map_host)),
+                             theta_z=spec.get("theta_z", PAPER_THETA_Z))
 
 
 def damage_detected(flags: np.ndarray, damages: Sequence[Sequence[Sequence[int]]]) -> list[bool]:

@@ -55,6 +55,8 @@ def check_firmware_config(config: Config, plate_size_m: tuple[float, float] = (1
     if config.firmware.mission not in MISSIONS:
         raise ConfigError(f"firmware.mission: {config.firmware.mission!r} is not a mission "
                           f"(known: {', '.join(MISSIONS)})")
+    if config.firmware.mission == "inspect":
+        _check_inspect(config)
     probe = RobotHardware(clock=lambda: 0, seed=0)
     fw = robot_firmware_config(config, config.mission.robots - 1, plate_size_m)
     try:
@@ -69,6 +71,18 @@ def check_firmware_config(config: Config, plate_size_m: tuple[float, float] = (1
                               "beyond what the robots' navigation takes (0.1 .. 32 m a side)") from None
         raise ConfigError(f"firmware.{exc.field}: {config_value(config.firmware, exc.field)!r} "
                           "is out of range (see `swarm-emu config show`)") from None
+
+
+def _check_inspect(config: Config) -> None:
+    """What only the whole configuration can tell about an inspect run."""
+    inspect, modes = config.firmware.inspect, config.firmware.bands.count
+    if len(inspect.kernels) != modes:
+        raise ConfigError(f"firmware.inspect.kernels: one [sigma_v, l, sigma_n] per band "
+                          f"(firmware.bands.count = {modes}), got {len(inspect.kernels)}")
+    if config.mission.duration_s * 1000 <= inspect.explore_ms:
+        raise ConfigError(f"mission.duration_s: {config.mission.duration_s:g} s ends before the "
+                          f"exploration does (firmware.inspect.explore_ms = {inspect.explore_ms} ms): "
+                          "no robot would compute its damage map")
 
 
 def _explores(config: Config) -> bool:

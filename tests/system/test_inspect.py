@@ -147,6 +147,7 @@ def test_the_inspect_mission_needs_a_reference_robot_and_a_rover():
 @pytest.mark.parametrize("inspect, field", [
     ({"kernels": [[104.4, 0.245, 4.8e-5], [40.5, -0.149, 4.6e-5]]}, "firmware.inspect.kernels"),
     ({"kernels": [[104.4, 0.245]]}, "firmware.inspect.kernels"),
+    ({"kernels": [[1.0, 0.1, 0.2]] * 3}, r"firmware.inspect.kernels: one .* per band \(firmware.bands.count = 2\), got 3"),
     ({"combine": "max"}, "firmware.inspect.combine"),
     ({"slot_ms": 2200}, "firmware.inspect.slot_ms"),  # shorter than the record and 0.5 s
     ({"tile_cells": 25}, "firmware.inspect.tile_cells"),
@@ -155,6 +156,12 @@ def test_the_inspect_mission_needs_a_reference_robot_and_a_rover():
 def test_inspect_keys_out_of_range_are_refused_by_name(inspect, field):
     with pytest.raises(ConfigError, match=field):
         check_config(_config(inspect=inspect))
+
+
+def test_a_run_that_ends_before_the_exploration_is_refused_naming_both_keys():
+    config = config_from_mapping({"mission": {"duration_s": 30.0}, "firmware": {"mission": "inspect"}})
+    with pytest.raises(ConfigError, match=r"mission.duration_s: 30 s ends before .*firmware.inspect.explore_ms = 300000"):
+        check_config(config)
 
 
 def test_a_gp_that_does_not_fit_the_arena_is_refused_before_the_run():
