@@ -48,6 +48,9 @@ static void rescale(struct mode_samples *s, uint32_t m, uint32_t k)
 	s->rescales++;
 }
 
+/* Values of magnitude 2^MODE_SAMPLES_VALUE_LOG2_MAX or more are no mode values (they are of
+ * order 1: shapes against a reference at an antinode, or unit-norm vectors) but a corrupt or
+ * forged sample; taken, one would grow its mode's scale and round every stored value to zero. */
 static int values_ok(int8_t exp, const int16_t *mant, uint32_t modes)
 {
 	if (exp < -100 || exp > 100) {
@@ -55,6 +58,15 @@ static int values_ok(int8_t exp, const int16_t *mant, uint32_t modes)
 	}
 	for (uint32_t m = 0; m < modes; m++) {
 		if (mant[m] == MODE_SAMPLES_NO_VALUE) {
+			return 0;
+		}
+		uint32_t a = (uint32_t)(mant[m] < 0 ? -(int32_t)mant[m] : mant[m]);
+		int32_t bits = 0;
+		while (a != 0u) {
+			bits++;
+			a >>= 1;
+		}
+		if (bits > 0 && (int32_t)exp + bits > MODE_SAMPLES_VALUE_LOG2_MAX) {
 			return 0;
 		}
 	}
@@ -93,30 +105,10 @@ static void put_values(struct mode_samples *s, uint32_t i, int8_t exp, const int
 	}
 }
 
-/* A mode value of magnitude 2^MODE_SAMPLES_VALUE_LOG2_MAX or more is no mode value (they are
- * of order 1: shapes against a reference at an antinode, or unit-norm vectors) but a corrupt or
- * forged sample; taken, it would grow its mode's scale and round every stored value to zero. */
-static int magnitude_ok(int8_t exp, const int16_t *mant, uint32_t modes)
-{
-	for (uint32_t m = 0; m < modes; m++) {
-		uint32_t a = (uint32_t)(mant[m] < 0 ? -(int32_t)mant[m] : mant[m]);
-		int32_t bits = 0;
-		while (a != 0u) {
-			bits++;
-			a >>= 1;
-		}
-		if (bits > 0 && (int32_t)exp + bits > MODE_SAMPLES_VALUE_LOG2_MAX) {
-			return 0;
-		}
-	}
-	return 1;
-}
-
 int32_t mode_samples_add(struct mode_samples *s, int16_t x_mm, int16_t y_mm, int8_t exp,
 			 const int16_t *mant, uint32_t *index)
 {
-	if (s == NULL || s->stride == 0u ||
-	    (mant != NULL && (!values_ok(exp, mant, s->modes) || !magnitude_ok(exp, mant, s->modes)))) {
+	if (s == NULL || s->stride == 0u || (mant != NULL && !values_ok(exp, mant, s->modes))) {
 		return FW_ERR_INVALID_ARG;
 	}
 	if (s->count >= s->capacity) {
@@ -142,8 +134,7 @@ int32_t mode_samples_add(struct mode_samples *s, int16_t x_mm, int16_t y_mm, int
 
 int32_t mode_samples_set(struct mode_samples *s, uint32_t index, int8_t exp, const int16_t *mant)
 {
-	if (s == NULL || mant == NULL || index >= s->count || !values_ok(exp, mant, s->modes) ||
-	    !magnitude_ok(exp, mant, s->modes)) {
+	if (s == NULL || mant == NULL || index >= s->count || !values_ok(exp, mant, s->modes)) {
 		return FW_ERR_INVALID_ARG;
 	}
 	put_values(s, index, exp, mant);
