@@ -72,17 +72,17 @@ class RunResult:
     def why_no_result(self) -> str:
         """What the robots were doing when the run ended (for a run without any result), robots
         in the same state named together."""
-        groups: dict[str, list[int]] = {}
+        groups: dict[tuple[bool, str], list[int]] = {}  # (still running, what) -> robot ids
         for r in self.robot_reports:
-            doing = (f"stopped on {r['fault']} in phase {r['phase']}" if r["state"] == "fault"
-                     else f"still in phase {r['phase']}")
-            groups.setdefault(doing, []).append(r["robot_id"])
+            running = r["state"] != "fault"
+            what = (f"still in phase {r['phase']}" if running
+                    else f"stopped on {r['fault']} in phase {r['phase']}")
+            groups.setdefault((running, what), []).append(r["robot_id"])
         parts = []
-        for doing, ids in groups.items():
-            if len(ids) == 1:
-                parts.append(f"robot {ids[0]} {'was ' if doing.startswith('still') else ''}{doing}")
-            else:
-                parts.append(f"robots {_id_ranges(ids)} {'were ' if doing.startswith('still') else ''}{doing}")
+        for (running, what), ids in groups.items():
+            verb = ("was " if len(ids) == 1 else "were ") if running else ""
+            who = f"robot {ids[0]}" if len(ids) == 1 else f"robots {_id_ranges(ids)}"
+            parts.append(f"{who} {verb}{what}")
         return "; ".join(parts) + f" after {self.sim_time_s:g} s of simulated time"
 
     def metrics(self) -> dict[str, Any]:
